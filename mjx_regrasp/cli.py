@@ -1,0 +1,123 @@
+"""Command line: `mjx-regrasp hold` (batched grasp-and-hold), `mjx-regrasp render`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .config import FINGERS, ConfigError, load_config, to_dict
+
+
+def enable_compilation_cache() -> None:
+    """JAX's persistent cache: a second run skips the slow CPU compiles."""
+    import jax
+
+    path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def _hold(args) -> int:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    import pandas as pd
+
+    from . import rollout, scene
+
+    cfg = load_config(args.config, args.set)
+    h = cfg.hold
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and any(out.iterdir()):
+        raise ConfigError(f"--out {out} exists and is not empty; choose a new directory")
+    enable_compilation_cache()
+    t0 = time.perf_counter()
+    sc = scene.make_scene(cfg)
+    d0 = scene.reset(sc, h.batch)
+    run = rollout.make_batched_hold(sc, h.fixed_cycles, h.hold_cycles, h.seed)
+    trace = jax.block_until_ready(run(d0, jnp.arange(h.batch)))
+    wall = time.perf_counter() - t0
+    pos = np.asarray(trace.object_pos_m)  # (B, T, 3)
+    released = pos[:, max(h.fixed_cycles - 1, 0)]
+    drift = np.linalg.norm(pos[:, -1] - released, axis=-1)
+    finite = np.isfinite(pos).all(axis=(1, 2))
+    dropped = ~finite | (drift > h.drop_distance_m)
+    tail = slice(-min(10, h.hold_cycles), None)
+    meas = np.asarray(trace.obs.normal_force_n)[:, tail]
+    true = np.asarray(trace.true_force_n)[:, tail]
+    touch = np.asarray(trace.obs.in_contact)[:, tail]
+    rows = []
+    for i, f in enumerate(FINGERS):
+        rows.append(
+            {
+                "finger": f,
+                "in_contact_frac": touch[..., i].mean(),
+                "true_force_n": true[..., i].mean(),
+                "measured_force_n": meas[..., i].mean(),
+                "measured_std_n": meas[..., i].std(),
+            }
+        )
+    table = pd.DataFrame(rows).set_index("finger")
+    print(f"grasp-and-hold: {h.batch} episodes, impl={cfg.sim.impl}, {h.fixed_cycles} cycles fixed + "
+          f"{h.hold_cycles} released ({cfg.sim.control_dt_s * 1e3:.0f} ms/cycle), {wall:.1f} s wall")
+    print(table.to_string(float_format=lambda v: f"{v:.3f}"))
+    print(f"object drift after release: mean {drift[~dropped].mean() * 1e3 if (~dropped).any() else float('nan'):.2f} mm, "
+          f"max {np.nanmax(drift) * 1e3:.2f} mm; dropped {int(dropped.sum())}/{h.batch}, "
+          f"non-finite {int((~finite).sum())}/{h.batch}")
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        table.to_csv(out / "hold_summary.csv")
+        (out / "hold.json").write_text(json.dumps(
+            {"config": to_dict(cfg), "drift_m": drift.tolist(), "dropped": dropped.tolist(), "wall_s": wall}, indent=1))
+        print(f"wrote {out}/hold_summary.csv, {out}/hold.json")
+    return 0
+
+
+def _render(args) -> int:
+    from .render import render_scene
+
+    cfg = load_config(args.config, args.set)
+    path = render_scene(cfg, Path(args.out), width=args.width, height=args.height)
+    print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mjx-regrasp", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--config", help="TOML file (defaults are used where it is silent)")
+        sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="dotted override, e.g. --set noise.force_std_n=0.2 (repeatable)")
+
+    hp = sub.add_parser("hold", help="batched grasp, release and hold; prints a sensor summary")
+    common(hp)
+    hp.add_argument("--out", help="directory for hold_summary.csv and hold.json")
+    hp.set_defaults(func=_hold)
+    rp = sub.add_parser("render", help="render the scene at the initial grasp to a PNG (headless)")
+    common(rp)
+    rp.add_argument("--out", default="docs/scene.png")
+    rp.add_argument("--width", type=int, default=960)
+    rp.add_argument("--height", type=int, default=720)
+    rp.set_defaults(func=_render)
+    return p
+
+
+def main(argv=None) -> int:
+    from .scene import ModelError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ModelError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""The hand's own kinematic model, as a robot controller has it: no object, no mjx.Data.
+
+Built once from the hand-only MJCF (`models/shadow_e3m5_right.xml`) and then pure JAX:
+fingertip forward kinematics from measured joint angles, contact-point position
+Jacobians per finger, and a damped-least-squares IK step in actuator coordinates.
+
+Fingers are padded to a common chain of `MAX_CHAIN` joints so that all four are
+computed as one batched array (thumb: 5 joints; fingers: J4, J3, J2, J1 and one pad).
+Everything is expressed in the palm frame, the paper's time-constant reference r.
+
+Actuator coordinates z (one per actuator): thumb THJ5..THJ1, and per finger J4, J3 and
+the tendon J0 = J1 + J2 with J1 = J2 = J0 / 2 (the E3M5 coupling). Joint angles are
+q = E z, the Jacobian in actuator coordinates is J E.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from .config import FINGERS
+
+MAX_CHAIN = 5
+FINGER_JOINTS = {
+    "th": ("THJ5", "THJ4", "THJ3", "THJ2", "THJ1"),
+    "ff": ("FFJ4", "FFJ3", "FFJ2", "FFJ1"),
+    "mf": ("MFJ4", "MFJ3", "MFJ2", "MFJ1"),
+    "rf": ("RFJ4", "RFJ3", "RFJ2", "RFJ1"),
+}
+HAND_JOINTS = tuple(j for f in FINGERS for j in FINGER_JOINTS[f])  # 17, the measured vector
+FINGER_ACTUATORS = {
+    "th": ("A_THJ5", "A_THJ4", "A_THJ3", "A_THJ2", "A_THJ1"),
+    "ff": ("A_FFJ4", "A_FFJ3", "A_FFJ0"),
+    "mf": ("A_MFJ4", "A_MFJ3", "A_MFJ0"),
+    "rf": ("A_RFJ4", "A_RFJ3", "A_RFJ0"),
+}
+HAND_ACTUATORS = tuple(a for f in FINGERS for a in FINGER_ACTUATORS[f])  # 14
+PALM_BODY = "palm"
+
+
+def _axis_angle_to_mat(axis: jax.Array, angle: jax.Array) -> jax.Array:
+    """Rodrigues; a zero axis (padding) gives the identity."""
+    k = jnp.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return jnp.eye(3) + jnp.sin(angle) * k + (1.0 - jnp.cos(angle)) * (k @ k)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class HandKinematics:
+    """Serial chains of the four fingers, padded to MAX_CHAIN (arrays only: a pytree)."""
+
+    body_pos: jax.Array  # (4, C, 3) body origin in its parent, m
+    body_rot: jax.Array  # (4, C, 3, 3) body orientation in its parent
+    joint_axis: jax.Array  # (4, C, 3) hinge axis in the body frame (0 for padding)
+    joint_pos: jax.Array  # (4, C, 3) hinge anchor in the body frame, m
+    joint_index: jax.Array  # (4, C) index into the 17 hand joints (17 = padding slot)
+    tip_local: jax.Array  # (4, 3) fingertip sphere centre in the distal frame, m
+    tip_radius_m: jax.Array  # (4,)
+    joint_lower: jax.Array  # (17,) rad
+    joint_upper: jax.Array  # (17,) rad
+    coupling: jax.Array  # (17, 14) E: q = E z
+    ctrl_lower: jax.Array  # (14,)
+    ctrl_upper: jax.Array  # (14,)
+    act_mask: jax.Array  # (4, 14) which actuators belong to each finger
+
+
+def from_mj_model(m: mujoco.MjModel) -> HandKinematics:
+    """Extract the chains from a compiled model of the hand (the object is not read)."""
+    palm = m.body(PALM_BODY).id
+    nf, c = len(FINGERS), MAX_CHAIN
+    body_pos = np.zeros((nf, c, 3))
+    body_rot = np.tile(np.eye(3), (nf, c, 1, 1))
+    joint_axis = np.zeros((nf, c, 3))
+    joint_pos = np.zeros((nf, c, 3))
+    joint_index = np.full((nf, c), len(HAND_JOINTS), dtype=np.int32)
+    tip_local = np.zeros((nf, 3))
+    tip_radius = np.zeros(nf)
+    for i, f in enumerate(FINGERS):
+        chain = []
+        b = m.site(f"{f}_tip_centre").bodyid[0]
+        while b != palm:
+            if b == 0:
+                raise ValueError(f"finger {f} is not attached to the palm body")
+            chain.append(b)
+            b = m.body_parentid[b]
+        chain.reverse()
+        if len(chain) != len(FINGER_JOINTS[f]):
+            raise ValueError(f"finger {f}: expected {len(FINGER_JOINTS[f])} bodies, found {len(chain)}")
+        for k, (body, jname) in enumerate(zip(chain, FINGER_JOINTS[f])):
+            j = m.joint(jname)
+            if j.bodyid[0] != body or m.body_jntnum[body] != 1 or j.type[0] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ValueError(f"joint {jname} must be the only hinge of its body")
+            body_pos[i, k] = m.body_pos[body]
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, m.body_quat[body])
+            body_rot[i, k] = mat.reshape(3, 3)
+            joint_axis[i, k] = m.jnt_axis[j.id]
+            joint_pos[i, k] = m.jnt_pos[j.id]
+            joint_index[i, k] = HAND_JOINTS.index(jname)
+        site = m.site(f"{f}_tip_centre")
+        tip_local[i] = site.pos
+        tip_radius[i] = m.geom_size[m.geom(f"{f}_tip").id, 0]
+    lower = np.array([m.joint(j).range[0] for j in HAND_JOINTS])
+    upper = np.array([m.joint(j).range[1] for j in HAND_JOINTS])
+    coupling = np.zeros((len(HAND_JOINTS), len(HAND_ACTUATORS)))
+    act_mask = np.zeros((nf, len(HAND_ACTUATORS)), dtype=bool)
+    for f_i, f in enumerate(FINGERS):
+        for a in FINGER_ACTUATORS[f]:
+            ai = HAND_ACTUATORS.index(a)
+            act_mask[f_i, ai] = True
+            if a.endswith("J0"):  # tendon J1 + J2, J1 = J2
+                for jn in (a[2:4] + "J1", a[2:4] + "J2"):
+                    coupling[HAND_JOINTS.index(jn), ai] = 0.5
+            else:
+                coupling[HAND_JOINTS.index(a[2:]), ai] = 1.0
+    ctrl_lower = np.array([m.actuator(a).ctrlrange[0] for a in HAND_ACTUATORS])
+    ctrl_upper = np.array([m.actuator(a).ctrlrange[1] for a in HAND_ACTUATORS])
+    as_j = lambda x: jnp.asarray(x)  # noqa: E731
+    return HandKinematics(
+        body_pos=as_j(body_pos), body_rot=as_j(body_rot), joint_axis=as_j(joint_axis),
+        joint_pos=as_j(joint_pos), joint_index=jnp.asarray(joint_index), tip_local=as_j(tip_local),
+        tip_radius_m=as_j(tip_radius), joint_lower=as_j(lower), joint_upper=as_j(upper),
+        coupling=as_j(coupling), ctrl_lower=as_j(ctrl_lower), ctrl_upper=as_j(ctrl_upper),
+        act_mask=jnp.asarray(act_mask),
+    )
+
+
+def _chain_angles(kin: HandKinematics, q: jax.Array) -> jax.Array:
+    return jnp.concatenate([q, jnp.zeros((1,), q.dtype)])[kin.joint_index]  # (4, C)
+
+
+def distal_frames(kin: HandKinematics, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Rotation (4, 3, 3) and origin (4, 3) of each distal body in the palm frame."""
+    angles = _chain_angles(kin, q)
+
+    def link(carry, x):
+        r, t = carry
+        p, rb, a, jp, th = x
+        t = t + r @ p  # body origin, in the parent's frame
+        r = r @ rb
+        rj = _axis_angle_to_mat(a, th)
+        t = t + r @ (jp - rj @ jp)  # hinge through its anchor jp (body frame)
+        return (r @ rj, t), None
+
+    def one_finger(pos, rot, axis, jpos, ang):
+        (r, t), _ = jax.lax.scan(link, (jnp.eye(3), jnp.zeros(3)), (pos, rot, axis, jpos, ang))
+        return r, t
+
+    return jax.vmap(one_finger)(kin.body_pos, kin.body_rot, kin.joint_axis, kin.joint_pos, angles)
+
+
+def tip_centres(kin: HandKinematics, q: jax.Array) -> jax.Array:
+    """Fingertip sphere centres (4, 3), palm frame, m."""
+    r, t = distal_frames(kin, q)
+    return t + jnp.einsum("fij,fj->fi", r, kin.tip_local)
+
+
+def contact_points(kin: HandKinematics, q: jax.Array, normals: jax.Array) -> jax.Array:
+    """Contact points predicted from the joint angles: tip centre + radius * normal."""
+    return tip_centres(kin, q) + kin.tip_radius_m[:, None] * normals
+
+
+def point_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:
+    """Position Jacobians (4, 3, 17) of points rigidly attached to each distal body.
+
+    `points` (4, 3) are in the palm frame at joint angles q (e.g. the sensed contacts);
+    each finger's block is non-zero only in that finger's joints.
+    """
+    r0, t0 = distal_frames(kin, q)
+    local = jnp.einsum("fji,fj->fi", r0, points - t0)
+
+    def pos(qq):
+        r, t = distal_frames(kin, qq)
+        return t + jnp.einsum("fij,fj->fi", r, local)
+
+    return jax.jacfwd(pos)(q)
+
+
+def actuator_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:
+    """Jacobians (4, 3, 14) in actuator coordinates, masked to each finger's actuators."""
+    j = point_jacobians(kin, q, points) @ kin.coupling
+    return j * kin.act_mask[:, None, :]
+
+
+def finger_jacobian(kin: HandKinematics, q: jax.Array, finger: str, point: jax.Array) -> jax.Array:
+    """3 x n_f Jacobian of one finger's contact point wrt that finger's own joints."""
+    i = FINGERS.index(finger)
+    cols = np.array([HAND_JOINTS.index(j) for j in FINGER_JOINTS[finger]])
+    pts = jnp.zeros((len(FINGERS), 3)).at[i].set(point)
+    return point_jacobians(kin, q, pts)[i][:, cols]
+
+
+def manipulability(jac: jax.Array) -> jax.Array:
+    """det(J J^T) of a 3 x k Jacobian (batched over leading axes)."""
+    return jnp.linalg.det(jac @ jnp.swapaxes(jac, -1, -2))
+
+
+def dls_step(jac: jax.Array, dx: jax.Array, damping_m: float | jax.Array) -> jax.Array:
+    """Damped least squares dz = J^T (J J^T + mu^2 I)^-1 dx, per finger, summed to (14,).
+
+    jac (4, 3, 14) masked per finger (see actuator_jacobians), dx (4, 3) in m.
+    """
+    jjt = jac @ jnp.swapaxes(jac, -1, -2) + (damping_m**2) * jnp.eye(3)
+    y = jnp.linalg.solve(jjt, dx[..., None])[..., 0]
+    return jnp.einsum("fik,fi->k", jac, y)
+
+
+def clip_ctrl(kin: HandKinematics, z: jax.Array) -> jax.Array:
+    """Servo targets within the actuators' ranges (the joint limits)."""
+    return jnp.clip(z, kin.ctrl_lower, kin.ctrl_upper)
+
+
+def joints_from_ctrl(kin: HandKinematics, z: jax.Array) -> jax.Array:
+    return kin.coupling @ z
+
+
+def ctrl_from_joints(kin: HandKinematics, q: jax.Array) -> jax.Array:
+    """Actuator coordinates of joint angles (least squares through the coupling)."""
+    pinv = jnp.linalg.pinv(kin.coupling)
+    return pinv @ q
+
+
+def solve_tip_positions(
+    kin: HandKinematics,
+    targets: jax.Array,
+    z0: jax.Array,
+    iterations: int = 300,
+    damping_m: float = 1e-3,
+) -> jax.Array:
+    """Actuator coordinates that put the tip centres at `targets` (4, 3), within limits."""
+
+    def body(_, z):
+        q = joints_from_ctrl(kin, z)
+        centres = tip_centres(kin, q)
+        jac = actuator_jacobians(kin, q, centres)
+        return clip_ctrl(kin, z + 0.5 * dls_step(jac, targets - centres, damping_m))
+
+    return jax.lax.fori_loop(0, iterations, body, clip_ctrl(kin, z0))
+
+
+def hand_joint_qpos_adr(m: mujoco.MjModel, names: Sequence[str] = HAND_JOINTS) -> np.ndarray:
+    return np.array([m.joint(j).qposadr[0] for j in names])
+
+
+def hand_actuator_ids(m: mujoco.MjModel, names: Sequence[str] = HAND_ACTUATORS) -> np.ndarray:
+    return np.array([m.actuator(a).id for a in names])

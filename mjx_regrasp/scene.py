@@ -1,0 +1,288 @@
+"""The simulated world: hand + sphere in C MuJoCo and MJX (impl 'jax' or 'warp').
+
+`make_scene(cfg)` compiles the MJCF with the configured object (through MjSpec, no XML
+editing), solves the initial grasp (the paper's phase 1 assumes the grasp points known),
+and puts the model on the device. `reset` gives the initial grasp with the object
+welded in place; `set_object_fixed` switches the weld inside a jitted rollout;
+`step` runs the physics substeps of one control cycle under `lax.scan`.
+
+Only this module and `sensors` touch `mjx.Data`; the controller sees Observations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from . import kinematics
+from .config import FINGERS, Config, ConfigError
+
+SCENE_FILE = "scene.xml"
+HAND_FILE = "shadow_e3m5_right.xml"
+OBJECT_BODY = "object"
+OBJECT_GEOM = "object"
+HOLD_WELD = "hold_object"
+TOUCH_DEPTH_M = 2e-4
+
+
+class ModelError(RuntimeError):
+    """The model file is missing or not a valid scene for this package."""
+
+
+def models_dir() -> Path:
+    """Installed wheels carry the models inside the package; a source tree has them at the top."""
+    packaged = Path(str(importlib.resources.files("mjx_regrasp"))) / "models"
+    if (packaged / SCENE_FILE).is_file():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "models"
+
+
+def _load_spec(path: Path) -> mujoco.MjSpec:
+    if not path.is_file():
+        raise ModelError(f"model file {path} does not exist")
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as e:  # mujoco raises ValueError with the parser's message
+        raise ModelError(f"model file {path} is not valid MJCF: {e}") from e
+
+
+def palm_pose(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """World position (3,) and rotation (3, 3) of the fixed palm frame."""
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    b = m.body(kinematics.PALM_BODY).id
+    return d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
+
+
+def build_mj_model(cfg: Config, path: Path | None = None) -> mujoco.MjModel:
+    """Compile the scene with the configured object, start pose and solver options."""
+    path = models_dir() / SCENE_FILE if path is None else Path(path)
+    spec = _load_spec(path)
+    try:
+        geom = spec.geom(OBJECT_GEOM)
+        body = spec.body(OBJECT_BODY)
+        weld = spec.equality(HOLD_WELD)
+    except Exception as e:
+        raise ModelError(f"model file {path} lacks the object geom/body or the hold weld: {e}") from e
+    if geom is None or body is None or weld is None:
+        raise ModelError(f"model file {path} lacks '{OBJECT_GEOM}' geom, '{OBJECT_BODY}' body or '{HOLD_WELD}' weld")
+    o = cfg.object
+    geom.size = [o.radius_m, 0.0, 0.0]
+    geom.mass = o.mass_kg
+    geom.friction = [o.friction, o.torsional_friction_m, o.rolling_friction_m]
+    spec.option.timestep = cfg.sim.timestep_s
+    spec.option.iterations = cfg.sim.solver_iterations
+    spec.option.ls_iterations = cfg.sim.ls_iterations
+    m = spec.compile()
+    palm_pos, palm_rot = palm_pose(m)
+    body.pos = palm_pos + palm_rot @ np.asarray(cfg.grasp.object_pos_palm_m)
+    try:
+        return spec.compile()
+    except Exception as e:
+        raise ModelError(f"model file {path} does not compile: {e}") from e
+
+
+def build_hand_model(path: Path | None = None) -> mujoco.MjModel:
+    """The hand alone: what the controller's kinematics are allowed to know."""
+    path = models_dir() / HAND_FILE if path is None else Path(path)
+    return _load_spec(path).compile()
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneIndex:
+    """Static addresses into mjx.Data (numpy ints: fixed at trace time)."""
+
+    hand_qpos: np.ndarray  # (17,) in kinematics.HAND_JOINTS order
+    hand_dof: np.ndarray  # (17,)
+    actuators: np.ndarray  # (14,) in kinematics.HAND_ACTUATORS order
+    object_body: int
+    object_qpos: np.ndarray  # (7,)
+    object_dof: np.ndarray  # (6,)
+    tip_sites: np.ndarray  # (4,) in FINGERS order
+    touch_adr: np.ndarray  # (4,) start of each contact sensor's 10 values
+    hold_weld: int
+    palm_pos: np.ndarray  # (3,) world
+    palm_rot: np.ndarray  # (3, 3) world <- palm
+
+
+def make_index(m: mujoco.MjModel) -> SceneIndex:
+    obj = m.body(OBJECT_BODY)
+    jnt = m.body_jntadr[obj.id]
+    if m.body_jntnum[obj.id] != 1 or m.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ModelError("the object must have exactly one free joint")
+    touch = []
+    for f in FINGERS:
+        s = m.sensor(f"{f}_touch")
+        if s.type[0] != mujoco.mjtSensor.mjSENS_CONTACT or s.dim[0] != 10:
+            raise ModelError(f"sensor {f}_touch must be a contact sensor with data='found force pos normal'")
+        touch.append(s.adr[0])
+    palm_pos, palm_rot = palm_pose(m)
+    return SceneIndex(
+        hand_qpos=kinematics.hand_joint_qpos_adr(m),
+        hand_dof=np.array([m.joint(j).dofadr[0] for j in kinematics.HAND_JOINTS]),
+        actuators=kinematics.hand_actuator_ids(m),
+        object_body=int(obj.id),
+        object_qpos=m.jnt_qposadr[jnt] + np.arange(7),
+        object_dof=m.jnt_dofadr[jnt] + np.arange(6),
+        tip_sites=np.array([m.site(f"{f}_tip_centre").id for f in FINGERS]),
+        touch_adr=np.array(touch),
+        hold_weld=int(m.equality(HOLD_WELD).id),
+        palm_pos=palm_pos,
+        palm_rot=palm_rot,
+    )
+
+
+def grasp_directions(cfg: Config) -> np.ndarray:
+    """Unit vectors (4, 3), palm frame, from the object centre to each grasp point."""
+    az = np.asarray(cfg.grasp.azimuth_rad)
+    return np.stack([np.sin(az), np.zeros_like(az), np.cos(az)], -1)
+
+
+def solve_grasp(cfg: Config, kin: kinematics.HandKinematics) -> tuple[np.ndarray, np.ndarray]:
+    """Actuator coordinates touching the object (14,) and pressing `squeeze_m` into it (14,).
+
+    The paper assumes desired grasp points known for the initial grasp; they are the
+    configured directions on the configured sphere. Raises if a point is out of reach.
+    """
+    centre = np.asarray(cfg.grasp.object_pos_palm_m)
+    dirs = grasp_directions(cfg)
+    reach = cfg.object.radius_m + np.asarray(kin.tip_radius_m)
+    z0 = 0.5 * (np.asarray(kin.ctrl_lower) + np.asarray(kin.ctrl_upper))
+    solve = jax.jit(kinematics.solve_tip_positions)
+    # "touching" sits TOUCH_DEPTH_M inside the surface so every contact exists at reset
+    touch_t = centre + (reach - TOUCH_DEPTH_M)[:, None] * dirs
+    press_t = centre + (reach - cfg.grasp.squeeze_m)[:, None] * dirs
+    z_touch = solve(kin, jnp.asarray(touch_t), jnp.asarray(z0))
+    z_press = solve(kin, jnp.asarray(press_t), z_touch)
+    got = np.asarray(kinematics.tip_centres(kin, kinematics.joints_from_ctrl(kin, z_touch)))
+    err = np.linalg.norm(got - touch_t, axis=-1)
+    if np.any(err > cfg.grasp.ik_tolerance_m):
+        bad = FINGERS[int(np.argmax(err))]
+        raise ConfigError(
+            f"grasp: finger {bad} cannot reach its grasp point (miss {err.max() * 1e3:.2f} mm); "
+            "check object.radius_m, grasp.object_pos_palm_m and grasp.azimuth_rad"
+        )
+    return np.asarray(z_touch, np.float64), np.asarray(z_press, np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    cfg: Config
+    mj_model: mujoco.MjModel
+    model: mjx.Model
+    kin: kinematics.HandKinematics
+    index: SceneIndex
+    qpos0: np.ndarray  # (nq,) initial grasp (fingertips touching the object)
+    ctrl0: np.ndarray  # (14,) initial servo targets (pressing in by squeeze_m)
+
+
+def _check_impl(impl: str) -> None:
+    if impl == "warp":
+        try:
+            import warp  # noqa: F401
+        except ImportError as e:
+            raise ModelError(
+                "sim.impl='warp' needs the warp-lang package: pip install 'mjx-regrasp[gpu]' "
+                "(or pip install warp-lang)"
+            ) from e
+
+
+def make_scene(cfg: Config, path: Path | None = None) -> Scene:
+    _check_impl(cfg.sim.impl)
+    m = build_mj_model(cfg, path)
+    index = make_index(m)
+    kin = kinematics.from_mj_model(build_hand_model() if path is None else m)
+    z_touch, z_press = solve_grasp(cfg, kin)
+    qpos0 = m.qpos0.copy()
+    qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(z_touch)))
+    model = mjx.put_model(m, impl=cfg.sim.impl)
+    return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=z_press)
+
+
+def mj_reset(scene: Scene) -> mujoco.MjData:
+    """The initial grasp in C MuJoCo (the reference for MJX tests and the CPU path)."""
+    d = mujoco.MjData(scene.mj_model)
+    d.qpos[:] = scene.qpos0
+    d.ctrl[scene.index.actuators] = scene.ctrl0
+    d.eq_active[scene.index.hold_weld] = 1
+    mujoco.mj_forward(scene.mj_model, d)
+    return d
+
+
+def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
+    """Initial grasp with the object welded; `batch` adds a leading episode axis."""
+    m = scene.mj_model
+    n = 1 if batch is None else batch
+    if n < 1:
+        raise ValueError(f"batch: expected >= 1, got {batch}")
+    kwargs = {}
+    if scene.cfg.sim.impl == "warp":
+        kwargs = dict(naconmax=n * scene.cfg.sim.contacts_per_world, njmax=scene.cfg.sim.constraints_per_world)
+    qpos0 = jnp.asarray(scene.qpos0)
+    ctrl = jnp.zeros(m.nu, qpos0.dtype).at[scene.index.actuators].set(jnp.asarray(scene.ctrl0))
+
+    def one(_):
+        d = mjx.make_data(m, impl=scene.cfg.sim.impl, **kwargs)
+        d = d.replace(qpos=qpos0, ctrl=ctrl, eq_active=d.eq_active.at[scene.index.hold_weld].set(True))
+        return mjx.forward(scene.model, d)
+
+    if batch is None:
+        return jax.jit(one)(0)
+    return jax.jit(jax.vmap(one))(jnp.arange(n))
+
+
+def set_object_fixed(scene: Scene, d: mjx.Data, fixed) -> mjx.Data:
+    """Switch the weld that holds the object in the world (traceable `fixed`)."""
+    return d.replace(eq_active=d.eq_active.at[..., scene.index.hold_weld].set(fixed))
+
+
+def set_targets(scene: Scene, d: mjx.Data, z: jax.Array) -> mjx.Data:
+    """Servo targets in actuator coordinates (14,) (kinematics.HAND_ACTUATORS order)."""
+    return d.replace(ctrl=d.ctrl.at[..., scene.index.actuators].set(z))
+
+
+def step(scene: Scene, d: mjx.Data, z: jax.Array, model: mjx.Model | None = None) -> mjx.Data:
+    """One control cycle: set the servo targets, then `substeps` physics steps.
+
+    `model` lets a caller pass a batched/edited mjx.Model (sweeps over model fields).
+    """
+    model = scene.model if model is None else model
+    d = set_targets(scene, d, z)
+
+    def body(dd, _):
+        return mjx.step(model, dd), None
+
+    d, _ = jax.lax.scan(body, d, None, length=scene.cfg.sim.substeps)
+    return d
+
+
+def object_pose_palm(scene: Scene, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
+    """True object position (3,) and quaternion (4,) in the palm frame (no noise)."""
+    from .spatial import quat_mul
+
+    idx = scene.index
+    rot = jnp.asarray(idx.palm_rot.T)
+    pos = rot @ (d.xpos[idx.object_body] - jnp.asarray(idx.palm_pos))
+    palm_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(palm_quat, idx.palm_rot.reshape(-1))
+    palm_conj = jnp.asarray(palm_quat * np.array([1, -1, -1, -1]))
+    return pos, quat_mul(palm_conj, d.xquat[idx.object_body])
+
+
+def grasp_summary(scene: Scene) -> dict:
+    """What the initial grasp is, in numbers (for logs and the README)."""
+    return {
+        "object_radius_m": scene.cfg.object.radius_m,
+        "object_mass_kg": scene.cfg.object.mass_kg,
+        "object_pos_palm_m": list(scene.cfg.grasp.object_pos_palm_m),
+        "azimuth_deg": [math.degrees(a) for a in scene.cfg.grasp.azimuth_rad],
+        "squeeze_m": scene.cfg.grasp.squeeze_m,
+    }
