@@ -173,8 +173,10 @@ def solve_grasp(cfg: Config, kin: kinematics.HandKinematics) -> tuple[np.ndarray
     return np.asarray(z_touch, np.float64), np.asarray(z_press, np.float64)
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Scene:
+    """Everything compiled for one configuration (hashed by identity: safe as a jit/cache key)."""
+
     cfg: Config
     mj_model: mujoco.MjModel
     model: mjx.Model

@@ -1,0 +1,53 @@
+"""Shared, session-scoped scenes and jitted functions: JAX compiles are slow on 2 cores."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import jax
+import pytest
+
+from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.cli import enable_compilation_cache
+from mjx_regrasp.config import load_config
+
+enable_compilation_cache()
+
+HAS_WARP = importlib.util.find_spec("warp") is not None
+
+
+@pytest.fixture(scope="session")
+def cfg():
+    return load_config()
+
+
+@pytest.fixture(scope="session")
+def scene(cfg):
+    """float32 MJX-JAX scene, as sweeps run it."""
+    return scene_mod.make_scene(cfg)
+
+
+@pytest.fixture(scope="session")
+def scene64(cfg):
+    """float64 scene for tight comparisons with C MuJoCo; use it only inside jax.enable_x64(True)."""
+    with jax.enable_x64(True):
+        return scene_mod.make_scene(cfg)
+
+
+@pytest.fixture(scope="session")
+def step_fn(scene):
+    return jax.jit(lambda d, z: scene_mod.step(scene, d, z))
+
+
+@pytest.fixture(scope="session")
+def warp_scene(cfg):
+    if not HAS_WARP:
+        if os.environ.get("MJX_REGRASP_REQUIRE_WARP") == "1":  # CI: a missing backend is a failure
+            pytest.fail("MJX_REGRASP_REQUIRE_WARP=1 but warp-lang is not installed")
+        pytest.skip("warp-lang is not installed (pip install 'mjx-regrasp[warp]')")
+    from mjx_regrasp.config import config_from_dict, to_dict
+
+    d = to_dict(cfg)
+    d["sim"]["impl"] = "warp"
+    return scene_mod.make_scene(config_from_dict(d))

@@ -1,0 +1,82 @@
+import math
+
+import pytest
+
+from mjx_regrasp.config import Config, ConfigError, config_from_dict, load_config, parse_override, to_dict
+
+
+def test_defaults_are_the_papers():
+    cfg = load_config()
+    assert cfg.object.radius_m == pytest.approx(0.025)  # 5 cm sphere
+    assert cfg.noise.contact_pos_std_m == pytest.approx(0.003)  # 0.3 cm
+    assert cfg.noise.force_std_n == pytest.approx(0.1)
+    assert cfg.noise.object_pos_std_m == 0.0
+    assert cfg.sim.impl == "jax"
+
+
+def test_toml_file_and_dotted_overrides(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('[object]\nradius_m = 0.03\n[sim]\nimpl = "warp"\n')
+    cfg = load_config(f, ["object.mass_kg=0.1", "noise.force_std_n=0.2", "sim.impl=jax"])
+    assert cfg.object.radius_m == pytest.approx(0.03)
+    assert cfg.object.mass_kg == pytest.approx(0.1)
+    assert cfg.noise.force_std_n == pytest.approx(0.2)
+    assert cfg.sim.impl == "jax"  # an override beats the file; a bare word is a string
+
+
+def test_round_trip_through_dict():
+    cfg = load_config(overrides=["grasp.azimuth_rad=[3.0, 0.5, 0.0, -0.5]"])
+    again = config_from_dict(to_dict(cfg))
+    assert again == cfg
+    assert isinstance(again.grasp.azimuth_rad, tuple)
+
+
+def test_ints_are_accepted_for_floats():
+    assert load_config(overrides=["object.friction=1"]).object.friction == 1.0
+
+
+@pytest.mark.parametrize(
+    "override, fragment",
+    [
+        ("object.radius_mm=0.02", "unknown key object.radius_mm"),
+        ("objekt.radius_m=0.02", "unknown key objekt"),
+        ("object.radius_m=0.5", "object.radius_m: expected <= 0.04"),
+        ("object.radius_m='big'", "object.radius_m: expected a number"),
+        ("noise.force_std_n=-0.1", "noise.force_std_n: expected >= 0.0"),
+        ("noise.contact_pos_std_m=nan", "noise.contact_pos_std_m: expected a finite number"),
+        ("sim.impl='cuda'", "sim.impl: expected one of ['jax', 'warp']"),
+        ("sim.substeps=2.5", "sim.substeps: expected an integer"),
+        ("hold.batch=0", "hold.batch: expected >= 1"),
+        ("grasp.azimuth_rad=[1.0, 2.0]", "grasp.azimuth_rad: expected a list of 4 values"),
+        ("object=3", "object: expected a table"),
+    ],
+)
+def test_bad_values_name_the_key(override, fragment):
+    with pytest.raises(ConfigError) as e:
+        load_config(overrides=[override])
+    assert fragment in str(e.value)
+
+
+def test_missing_file_and_bad_toml(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[object\n")
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        load_config(bad)
+
+
+def test_override_syntax():
+    assert parse_override("a.b=1") == (["a", "b"], 1)
+    assert parse_override("a=[1, 2]") == (["a"], [1, 2])
+    with pytest.raises(ConfigError, match="expected key=value"):
+        parse_override("a.b")
+    with pytest.raises(ConfigError, match="empty key"):
+        parse_override("a..b=1")
+
+
+def test_configs_are_frozen():
+    cfg = Config()
+    with pytest.raises(AttributeError):
+        cfg.object.radius_m = 1.0  # type: ignore[misc]
+    assert math.isclose(cfg.sim.control_dt_s, 0.01)

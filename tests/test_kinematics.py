@@ -1,0 +1,132 @@
+"""The controller's hand kinematics against C MuJoCo (mj_kinematics, mj_jac) and an SVD."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_regrasp import kinematics as K
+from mjx_regrasp.config import FINGERS
+
+POS_TOL_M = 1e-5  # float32 forward kinematics of a ~10 cm chain: ~1e-7 relative
+JAC_TOL_M = 1e-4  # per radian; float32 jacfwd through five rotations
+
+
+@pytest.fixture(scope="module")
+def hand():
+    from mjx_regrasp.scene import build_hand_model
+
+    m = build_hand_model()
+    return m, K.from_mj_model(m)
+
+
+def _random_q(kin, rng):
+    lo, hi = np.asarray(kin.joint_lower), np.asarray(kin.joint_upper)
+    return lo + (hi - lo) * rng.uniform(size=lo.shape)
+
+
+def _mj_at(m, q):
+    d = mujoco.MjData(m)
+    d.qpos[K.hand_joint_qpos_adr(m)] = q
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    return d
+
+
+def _palm(m, d):
+    b = m.body(K.PALM_BODY).id
+    return d.xpos[b], d.xmat[b].reshape(3, 3)
+
+
+def test_tip_centres_match_c_mujoco(hand):
+    m, kin = hand
+    fk = jax.jit(K.tip_centres)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        q = _random_q(kin, rng)
+        d = _mj_at(m, q)
+        p0, r0 = _palm(m, d)
+        ref = np.stack([r0.T @ (d.site(f"{f}_tip_centre").xpos - p0) for f in FINGERS])
+        np.testing.assert_allclose(np.asarray(fk(kin, jnp.asarray(q))), ref, atol=POS_TOL_M)
+
+
+def test_contact_point_jacobians_match_mj_jac(hand):
+    m, kin = hand
+    jac_fn = jax.jit(K.point_jacobians)
+    rng = np.random.default_rng(1)
+    dof = np.array([m.joint(j).dofadr[0] for j in K.HAND_JOINTS])
+    for _ in range(5):
+        q = _random_q(kin, rng)
+        d = _mj_at(m, q)
+        p0, r0 = _palm(m, d)
+        # a point on each fingertip surface, as a contact would be
+        normals = rng.normal(size=(4, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        pts_palm = np.asarray(K.contact_points(kin, jnp.asarray(q), jnp.asarray(normals)))
+        ours = np.asarray(jac_fn(kin, jnp.asarray(q), jnp.asarray(pts_palm)))
+        for i, f in enumerate(FINGERS):
+            jp = np.zeros((3, m.nv))
+            body = m.site(f"{f}_tip_centre").bodyid[0]
+            mujoco.mj_jac(m, d, jp, None, p0 + r0 @ pts_palm[i], body)
+            ref = r0.T @ jp[:, dof]
+            np.testing.assert_allclose(ours[i], ref, atol=JAC_TOL_M)
+            other = [k for k, j in enumerate(K.HAND_JOINTS) if j not in K.FINGER_JOINTS[f]]
+            assert np.all(ours[i][:, other] == 0)  # uncoupled fingers: block diagonal
+
+
+def test_finger_jacobian_has_that_fingers_joints_only(hand):
+    _, kin = hand
+    q = jnp.asarray(_random_q(kin, np.random.default_rng(2)))
+    pt = K.tip_centres(kin, q)
+    for f in FINGERS:
+        j = K.finger_jacobian(kin, q, f, pt[FINGERS.index(f)])
+        assert j.shape == (3, len(K.FINGER_JOINTS[f]))
+
+
+def test_manipulability_is_product_of_squared_singular_values():
+    rng = np.random.default_rng(3)
+    for k in (3, 4, 5):
+        j = rng.normal(size=(3, k))
+        s = np.linalg.svd(j, compute_uv=False)
+        assert float(K.manipulability(jnp.asarray(j))) == pytest.approx(np.prod(s**2), rel=1e-4)
+    assert float(K.manipulability(jnp.asarray(np.ones((3, 4))))) == pytest.approx(0.0, abs=1e-4)
+
+
+def test_actuator_jacobian_equals_joint_jacobian_through_the_coupling(hand):
+    _, kin = hand
+    q = jnp.asarray(_random_q(kin, np.random.default_rng(4)))
+    pts = K.tip_centres(kin, q)
+    ja = K.actuator_jacobians(kin, q, pts)
+    jq = K.point_jacobians(kin, q, pts)
+    # J1 = J2 = J0 / 2: a unit change of the tendon moves the tip like half a unit of each joint
+    i = FINGERS.index("ff")
+    a = K.HAND_ACTUATORS.index("A_FFJ0")
+    j1, j2 = K.HAND_JOINTS.index("FFJ1"), K.HAND_JOINTS.index("FFJ2")
+    np.testing.assert_allclose(ja[i][:, a], 0.5 * (jq[i][:, j1] + jq[i][:, j2]), atol=1e-6)
+
+
+def test_dls_ik_reaches_a_reachable_target_within_limits(hand):
+    _, kin = hand
+    rng = np.random.default_rng(5)
+    q_goal = _random_q(kin, rng)
+    z_goal = K.ctrl_from_joints(kin, jnp.asarray(q_goal))
+    z_goal = K.clip_ctrl(kin, z_goal)
+    targets = K.tip_centres(kin, K.joints_from_ctrl(kin, z_goal))
+    z0 = 0.5 * (kin.ctrl_lower + kin.ctrl_upper)
+    z = jax.jit(K.solve_tip_positions)(kin, targets, z0)
+    reached = K.tip_centres(kin, K.joints_from_ctrl(kin, z))
+    assert float(jnp.max(jnp.linalg.norm(reached - targets, axis=-1))) < 1e-4
+    assert bool(jnp.all(z >= kin.ctrl_lower)) and bool(jnp.all(z <= kin.ctrl_upper))
+
+
+def test_dls_step_is_the_damped_pseudo_inverse():
+    rng = np.random.default_rng(6)
+    j = np.zeros((4, 3, 14))
+    for f in range(4):
+        j[f, :, 3 * f : 3 * f + 3] = rng.normal(size=(3, 3))
+    dx = rng.normal(size=(4, 3)) * 1e-3
+    mu = 0.05
+    dz = np.asarray(K.dls_step(jnp.asarray(j), jnp.asarray(dx), mu))
+    ref = sum(j[f].T @ np.linalg.solve(j[f] @ j[f].T + mu**2 * np.eye(3), dx[f]) for f in range(4))
+    np.testing.assert_allclose(dz, ref, rtol=1e-4, atol=1e-9)

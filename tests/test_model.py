@@ -1,0 +1,110 @@
+"""The scene loads in C MuJoCo and in MJX, has the structure the paper needs, and rejects bad input."""
+
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_regrasp import kinematics, scene as scene_mod
+from mjx_regrasp.config import FINGERS, ConfigError, load_config
+
+TIPS = {f"{f}_tip" for f in FINGERS}
+
+
+def test_loads_in_c_mujoco_and_mjx_jax(scene):
+    m = scene.mj_model
+    assert m.nu == len(kinematics.HAND_ACTUATORS) == 14
+    assert len(kinematics.HAND_JOINTS) == 17
+    assert isinstance(scene.model, mjx.Model)
+    assert scene.model.nq == m.nq
+
+
+def test_loads_in_mjx_warp(warp_scene):
+    assert isinstance(warp_scene.model, mjx.Model)
+
+
+def test_collision_is_primitives_only_and_hand_touches_only_the_object(scene):
+    m = scene.mj_model
+    obj = m.geom(scene_mod.OBJECT_GEOM).id
+    colliding = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    allowed = {int(t) for t in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_BOX)}
+    assert all(int(m.geom_type[g]) in allowed for g in colliding)
+    for i in colliding:
+        for j in colliding:
+            if i < j:
+                can = (m.geom_contype[i] & m.geom_conaffinity[j]) or (m.geom_contype[j] & m.geom_conaffinity[i])
+                assert bool(can) == (obj in (i, j)), (m.geom(i).name, m.geom(j).name)
+    assert m.npair == 0
+    for f in FINGERS:  # 1 cm spherical tactile tips with torsional friction
+        g = m.geom(f"{f}_tip")
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_SPHERE and g.size[0] == pytest.approx(0.01)
+        assert m.geom_condim[g.id] == 4
+
+
+def test_object_parameters_come_from_config():
+    cfg = load_config(overrides=["object.radius_m=0.03", "object.mass_kg=0.08", "object.friction=0.7"])
+    m = scene_mod.build_mj_model(cfg)
+    g = m.geom(scene_mod.OBJECT_GEOM)
+    assert g.size[0] == pytest.approx(0.03)
+    assert m.body_mass[m.body(scene_mod.OBJECT_BODY).id] == pytest.approx(0.08)
+    assert g.friction[0] == pytest.approx(0.7)
+    # derived fields follow (compiled per value, not patched)
+    assert m.geom_rbound[g.id] == pytest.approx(0.03)
+
+
+def test_grasp_solution_touches_the_configured_sphere(scene, cfg):
+    d = scene_mod.mj_reset(scene)
+    m = scene.mj_model
+    centre = d.xpos[scene.index.object_body]
+    for f in FINGERS:
+        tip = d.site_xpos[m.site(f"{f}_tip_centre").id]
+        gap = np.linalg.norm(tip - centre) - cfg.object.radius_m - 0.01
+        assert -5e-4 < gap < 0.0, (f, gap)  # just inside the surface: every contact exists
+    assert (d.sensordata[scene.index.touch_adr] > 0).all()
+
+
+def test_actuators_cover_the_coupled_joints(scene):
+    m = scene.mj_model
+    for f in ("ff", "mf", "rf"):
+        a = m.actuator(f"A_{f.upper()}J0")
+        assert a.trntype[0] == mujoco.mjtTrn.mjTRN_TENDON
+    # critically damped position servos: bias = -kp q - kv qdot with kv > 0
+    assert (m.actuator_biasprm[:, 1] == -m.actuator_gainprm[:, 0]).all()
+    assert (m.actuator_biasprm[:, 2] < 0).all()
+
+
+def test_missing_model_file_is_a_clear_error(tmp_path, cfg):
+    with pytest.raises(scene_mod.ModelError, match="does not exist"):
+        scene_mod.build_mj_model(cfg, tmp_path / "missing.xml")
+
+
+def test_invalid_model_file_is_a_clear_error(tmp_path, cfg):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(scene_mod.ModelError, match="not valid MJCF"):
+        scene_mod.build_mj_model(cfg, bad)
+    no_object = tmp_path / "empty.xml"
+    no_object.write_text("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(scene_mod.ModelError, match="lacks"):
+        scene_mod.build_mj_model(cfg, no_object)
+
+
+def test_unreachable_grasp_is_a_config_error():
+    cfg = load_config(overrides=["grasp.object_pos_palm_m=[0.0, -0.15, 0.2]"])
+    with pytest.raises(ConfigError, match="cannot reach its grasp point"):
+        scene_mod.make_scene(cfg)
+
+
+def test_missing_warp_gives_install_hint(monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_warp(name, *a, **k):
+        if name == "warp":
+            raise ImportError("no warp")
+        return real_import(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_warp)
+    with pytest.raises(scene_mod.ModelError, match="pip install"):
+        scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
