@@ -65,7 +65,8 @@ def _hold(args) -> int:
     print(f"grasp-and-hold: {h.batch} episodes, impl={cfg.sim.impl}, {h.fixed_cycles} cycles fixed + "
           f"{h.hold_cycles} released ({cfg.sim.control_dt_s * 1e3:.0f} ms/cycle), {wall:.1f} s wall")
     print(table.to_string(float_format=lambda v: f"{v:.3f}"))
-    print(f"object drift after release: mean {drift[~dropped].mean() * 1e3 if (~dropped).any() else float('nan'):.2f} mm, "
+    held_drift_mm = drift[~dropped].mean() * 1e3 if (~dropped).any() else float("nan")
+    print(f"object drift after release: mean {held_drift_mm:.2f} mm (held episodes), "
           f"max {np.nanmax(drift) * 1e3:.2f} mm; dropped {int(dropped.sum())}/{h.batch}, "
           f"non-finite {int((~finite).sum())}/{h.batch}")
     if out is not None:

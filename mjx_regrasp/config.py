@@ -12,8 +12,9 @@ import dataclasses
 import math
 import tomllib
 import typing
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 FINGERS = ("th", "ff", "mf", "rf")  # the paper's T, F, M, R
 

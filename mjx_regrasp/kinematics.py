@@ -16,7 +16,7 @@ q = E z, the Jacobian in actuator coordinates is J E.
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from .config import Config
@@ -10,7 +9,6 @@ from .config import Config
 
 def render_scene(cfg: Config, out: Path, width: int = 960, height: int = 720, camera: str = "overview") -> Path:
     """Render the initial grasp (C MuJoCo state) to a PNG; returns the path."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
     from matplotlib import image
 

@@ -22,6 +22,21 @@ from .scene import Scene, object_pose_palm
 from .spatial import quat_from_rotvec, quat_mul
 
 
+class NoiseParams(NamedTuple):
+    """Noise standard deviations as arrays: traceable, so sweeps can vmap over them."""
+
+    contact_pos_std_m: jax.Array
+    force_std_n: jax.Array
+    object_pos_std_m: jax.Array
+    object_rot_std_rad: jax.Array
+    joint_angle_std_rad: jax.Array
+    touch_threshold_n: jax.Array
+
+    @classmethod
+    def from_config(cls, noise: NoiseConfig) -> NoiseParams:
+        return cls(*(jnp.asarray(getattr(noise, f)) for f in cls._fields))
+
+
 class Observation(NamedTuple):
     in_contact: jax.Array  # (4,) bool
     contact_pos_m: jax.Array  # (4, 3) palm frame
@@ -46,8 +61,10 @@ def true_contacts(scene: Scene, d) -> tuple[jax.Array, jax.Array, jax.Array, jax
     return found, force, pos, centres
 
 
-def observe(scene: Scene, d, key: jax.Array, noise: NoiseConfig | None = None) -> Observation:
+def observe(scene: Scene, d, key: jax.Array, noise: NoiseParams | NoiseConfig | None = None) -> Observation:
     noise = scene.cfg.noise if noise is None else noise
+    if isinstance(noise, NoiseConfig):
+        noise = NoiseParams.from_config(noise)
     found, force, pos, centres = true_contacts(scene, d)
     in_contact = found & (force > noise.touch_threshold_n)
     k_pos, k_force, k_opos, k_orot, k_joint = jax.random.split(key, 5)

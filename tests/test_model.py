@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_regrasp import kinematics, scene as scene_mod
+from mjx_regrasp import kinematics
+from mjx_regrasp import scene as scene_mod
 from mjx_regrasp.config import FINGERS, ConfigError, load_config
 
 TIPS = {f"{f}_tip" for f in FINGERS}

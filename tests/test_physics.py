@@ -27,7 +27,7 @@ def _mj_rollout(scene, cycles):
     return d
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _scan_fn(scene):
     """jit(scan over cycles) with per-cycle servo targets and weld switch."""
 

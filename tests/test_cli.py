@@ -1,0 +1,39 @@
+"""The README's main job runs end to end, and bad input exits 2 writing nothing."""
+
+import json
+
+from mjx_regrasp.cli import main
+
+SMALL = ["--set", "hold.batch=2", "--set", "hold.fixed_cycles=5", "--set", "hold.hold_cycles=10"]
+
+
+def test_hold_job_prints_summary_and_writes_results(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["hold", *SMALL, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "grasp-and-hold: 2 episodes" in text and "dropped 0/2" in text
+    for f in ("th", "ff", "mf", "rf"):
+        assert f in text
+    result = json.loads((out / "hold.json").read_text())
+    assert result["config"]["hold"]["batch"] == 2
+    assert result["dropped"] == [False, False]
+    assert (out / "hold_summary.csv").is_file()
+
+
+def test_bad_key_exits_2_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["hold", "--set", "object.radius=0.02", "--out", str(out)]) == 2
+    assert "unknown key object.radius" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_out_of_range_noise_exits_2(capsys):
+    assert main(["hold", "--set", "noise.contact_pos_std_m=-1"]) == 2
+    assert "noise.contact_pos_std_m: expected >= 0.0" in capsys.readouterr().err
+
+
+def test_existing_output_directory_is_refused(tmp_path, capsys):
+    (tmp_path / "keep.txt").write_text("x")
+    assert main(["hold", *SMALL, "--out", str(tmp_path)]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert (tmp_path / "keep.txt").read_text() == "x"
