@@ -127,10 +127,16 @@ class GraspConfig(_Section):
     """Where the object starts and where each fingertip first touches it (paper: known)."""
 
     _key = "grasp"
-    object_pos_palm_m: tuple[float, float, float] = _field((0.015, -0.05, 0.12), -0.2, 0.2)
+    object_pos_palm_m: tuple[float, float, float] = _field((0.01, -0.045, 0.13), -0.2, 0.2)
     # contact directions from the object centre, as angles about the palm y axis from +z
-    # towards +x, in FINGERS order (th, ff, mf, rf): fingers on the far side, thumb opposed
-    azimuth_rad: tuple[float, float, float, float] = _field((math.pi, 0.65, 0.0, -0.65), -7.0, 7.0)
+    # towards +x, in FINGERS order (th, ff, mf, rf). A cross on the horizontal great circle:
+    # thumb opposite the middle finger, fore and ring fingers at +-75 deg, so that ANY three
+    # fingers hold the sphere (each passive set's centroid forces lie within 30 deg of the
+    # inward normals: inside a mu = 1 friction cone, with margin for the weight)
+    azimuth_rad: tuple[float, float, float, float] = _field((math.pi, 1.309, 0.0, -1.309), -7.0, 7.0)
+    # the object's frame in the palm frame at the start: x along palm y (vertical), so the
+    # paper's "rotate about the object's x axis" turns the sphere in the grasp plane
+    object_quat_palm: tuple[float, float, float, float] = _field((0.5, 0.5, 0.5, 0.5), -1.0, 1.0)
     squeeze_m: float = _field(0.002, 0.0, 0.01, doc="servo target inside the surface: the initial grip")
     ik_tolerance_m: float = _field(1e-4, 1e-7, 1e-2, doc="grasp solution must reach its points this well")
 
@@ -161,6 +167,72 @@ class HoldConfig(_Section):
 
 
 @dataclasses.dataclass(frozen=True)
+class ControllerConfig(_Section):
+    """Local manipulation controller: force plan, PI force, P position, DLS IK, filters."""
+
+    _key = "controller"
+    grip_force_n: float = _field(1.0, 0.1, 5.0, doc="mean planned force of the passive fingers")
+    touch_force_n: float = _field(0.1, 0.0, 1.0, doc="the exploring finger's normal force (paper: 0.1)")
+    kp_pos: float = _field(0.3, 0.0, 1.0, doc="fraction of the eq. 1 displacement commanded per cycle")
+    kf_p: float = _field(1e-3, 0.0, 0.05, doc="m/N on the change of force error (velocity-form PI)")
+    kf_i: float = _field(3e-4, 0.0, 0.01, doc="m/N per cycle on the force error")
+    ik_damping_m: float = _field(0.01, 1e-5, 0.2, doc="DLS damping mu")
+    max_step_m: float = _field(0.002, 1e-5, 0.02, doc="largest Cartesian correction per cycle")
+    contact_filter_alpha: float = _field(0.05, 0.0, 1.0, lo_open=True)
+    force_filter_alpha: float = _field(0.2, 0.0, 1.0, lo_open=True)
+    char_length_m: float = _field(0.03, 0.001, 0.2, doc="grasp-scale length L for G's torque rows and phi_m")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExplorationConfig(_Section):
+    """Algorithm 1 (surface exploration following an estimated gradient)."""
+
+    _key = "explore"
+    objective: str = _field("hierarchical", choices=("hierarchical", "superposition", "manipulability", "stability"))
+    stability_threshold: float = _field(0.5, 0.0, 1e6, doc="phi_s (normalised) above which phi_m is followed")
+    superposition_weight: float = _field(0.5, 0.0, 1.0, doc="weight of phi_m in the linear superposition")
+    eta: float = _field(2e-5, 0.0, 1.0, doc="gain: commanded contact speed (m/s) per unit gradient (1/m)")
+    update_every: int = _field(5, 1, 1000, doc="n: control cycles between gradient re-estimates")
+    max_cycles: int = _field(100, 1, 100_000, doc="N_max")
+    grad_init_std: float = _field(0.15, 0.0, 1e4, doc="sigma of the random initial gradient (1/m)")
+    grad_max: float = _field(300.0, 0.0, 1e6, lo_open=True, doc="norm limit of one raw estimate (1/m)")
+    smoothing: float = _field(0.9, 0.0, 1.0, hi_open=True, doc="lambda of the sliding average")
+    epsilon: float = _field(1.0, 0.0, 1e6, doc="stop when the tangential gradient norm falls below (1/m)")
+    estimator: str = _field("per_axis", choices=("per_axis", "least_squares"))
+    filter: str = _field("paper", choices=("paper", "momentum", "adam"))
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitConfig(_Section):
+    """Finger gait S_none -> S_R -> S_none -> S_M -> S_none -> S_F -> S_none -> S_T -> ..."""
+
+    _key = "gait"
+    order: tuple[str, ...] = _field(("rf", "mf", "ff", "th"), choices=FINGERS)
+    cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
+    fixed_cycles: int = _field(30, 1, 100_000, doc="grasp with the object welded")
+    settle_cycles: int = _field(50, 1, 100_000, doc="released, all four fingers under force control")
+    relax_cycles: int = _field(20, 1, 100_000)
+    move_cycles: int = _field(50, 1, 100_000)
+    regrip_cycles: int = _field(30, 1, 100_000)
+    rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
+
+    def validate(self):
+        if len(set(self.order)) != len(self.order):
+            raise ConfigError(f"gait.order: fingers must not repeat, got {list(self.order)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeConfig(_Section):
+    _key = "episode"
+    batch: int = _field(8, 1, 10_000_000)
+    seed: int = _field(0, 0, 2**31 - 1)
+    log_every: int = _field(5, 1, 10_000, doc="log decimation, control cycles")
+    drop_distance_m: float = _field(0.02, 1e-4, 1.0, doc="object this far from its target: dropped")
+    position_bound_m: float = _field(0.001, 0.0, 1.0, doc="the paper's bound: 0.1 cm")
+    orientation_bound_rad: float = _field(0.01, 0.0, 1.0, doc="the paper's bound: 0.01 rad")
+
+
+@dataclasses.dataclass(frozen=True)
 class Config(_Section):
     _key = "config"
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
@@ -168,6 +240,10 @@ class Config(_Section):
     grasp: GraspConfig = dataclasses.field(default_factory=GraspConfig)
     noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
     hold: HoldConfig = dataclasses.field(default_factory=HoldConfig)
+    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+    explore: ExplorationConfig = dataclasses.field(default_factory=ExplorationConfig)
+    gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
+    episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
 
 
 def _build(cls, data: Mapping[str, Any], prefix: str):

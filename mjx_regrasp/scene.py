@@ -84,6 +84,13 @@ def build_mj_model(cfg: Config, path: Path | None = None) -> mujoco.MjModel:
     m = spec.compile()
     palm_pos, palm_rot = palm_pose(m)
     body.pos = palm_pos + palm_rot @ np.asarray(cfg.grasp.object_pos_palm_m)
+    palm_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(palm_quat, palm_rot.reshape(-1))
+    obj_quat = np.asarray(cfg.grasp.object_quat_palm, dtype=float)
+    obj_quat = obj_quat / np.linalg.norm(obj_quat)
+    world_quat = np.zeros(4)
+    mujoco.mju_mulQuat(world_quat, palm_quat, obj_quat)
+    body.quat = world_quat
     try:
         return spec.compile()
     except Exception as e:

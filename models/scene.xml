@@ -40,7 +40,7 @@
     <camera name="side" pos="0.12 -0.25 0.25" mode="targetbody" target="object"/>
     <!-- visual-only ground for context: no collision (the dropped object simply falls) -->
     <geom name="ground" type="plane" size="0.5 0.5 0.01" material="grid" contype="0" conaffinity="0"/>
-    <body name="object" pos="0.12 0.015 0.25">
+    <body name="object" pos="0.13 0.01 0.255" quat="-0.5 0.5 0.5 0.5">
       <freejoint name="object_free"/>
       <geom name="object" type="sphere" size="0.025" mass="0.05" contype="1" conaffinity="0"
             condim="4" friction="1 0.005 0.0001" solref="0.01 1" solimp="0.9 0.95 0.001"

@@ -1,0 +1,112 @@
+"""The whole regrasp controller as one pure init/step pair over Observations.
+
+Per control cycle: gait phase -> contact estimate -> force plan (blended between the
+four- and three-finger plans while a finger relaxes or regrips) -> eq. 1 displacements
+toward the target pose -> grasp quality -> Algorithm 1 for the active finger during
+EXPLORE -> composite position/force command -> DLS IK -> servo targets.
+
+It never receives mjx.Data or anything about the object but its tracked pose.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from . import exploration, gait, grasp_quality, local_controller
+from . import kinematics as K
+from .config import FINGERS, Config
+from .force_planner import ForcePlan, plan
+from .local_controller import ControllerParams
+from .sensors import Observation
+from .spatial import quat_from_rotvec, quat_mul
+
+
+class ControllerCarry(NamedTuple):
+    local: local_controller.ControllerState
+    explore: exploration.ExploreState
+    ref_pos_m: jax.Array  # (3,) object pose at the first cycle: "rotate in place"
+    ref_quat: jax.Array  # (4,)
+
+
+class ControlInfo(NamedTuple):
+    """What the controller decided and believed this cycle (for logs and metrics)."""
+
+    phase: gait.GaitPhase
+    planned_force_n: jax.Array  # (4,)
+    estimated_force_n: jax.Array  # (4,)
+    contact_m: jax.Array  # (4, 3) estimated contacts, palm frame
+    target_pos_m: jax.Array  # (3,)
+    target_quat: jax.Array  # (4,)
+    phi_m: jax.Array  # (4,) manipulability of each finger (normalised)
+    phi_s: jax.Array  # stability of the next passive set (normalised)
+    sigma_min: jax.Array
+    phi: jax.Array  # the explored objective
+    explore: exploration.ExploreState
+
+
+def _blend_plans(p3: ForcePlan, p4: ForcePlan, s) -> ForcePlan:
+    d = (1.0 - s) * p3.direction + s * p4.direction
+    d = d / jnp.maximum(jnp.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+    return ForcePlan(direction=d, magnitude_n=(1.0 - s) * p3.magnitude_n + s * p4.magnitude_n,
+                     centroid_m=(1.0 - s) * p3.centroid_m + s * p4.centroid_m)
+
+
+class Controller:
+    """Static structure (schedule, exploration rule) plus the hand model; call init/step."""
+
+    def __init__(self, cfg: Config, kin: K.HandKinematics):
+        self.cfg = cfg
+        self.kin = kin
+        self.schedule = gait.schedule(cfg)
+        self.params = ControllerParams.from_config(cfg.controller)
+        self.mode_id = grasp_quality.OBJECTIVES.index(cfg.explore.objective)
+
+    def init(self, z0: jax.Array, obs: Observation) -> ControllerCarry:
+        ex = exploration.init(self.cfg.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
+        return ControllerCarry(local=local_controller.init(z0), explore=ex,
+                               ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat)
+
+    def quality(self, est, jac, next_active, params: ControllerParams | None = None):
+        p = self.params if params is None else params
+        phi_m = jax.vmap(lambda j: grasp_quality.manipulability(j, p.char_length_m))(jac)
+        next_passive = jnp.arange(len(FINGERS)) != next_active
+        phi_s = grasp_quality.stability(est.point_m, next_passive, p.char_length_m)
+        smin = grasp_quality.sigma_min(est.point_m, next_passive, p.char_length_m)
+        return phi_m, phi_s, smin
+
+    def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
+             params: ControllerParams | None = None) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
+        p = self.params if params is None else params
+        cfg = self.cfg
+        ph = gait.at(self.schedule, t)
+        local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs)
+        fingers = jnp.arange(len(FINGERS))
+        is_active = fingers == ph.active
+        p4 = plan(est.point_m, est.normal, jnp.ones(len(FINGERS), bool), p.grip_force_n, p.touch_force_n)
+        p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
+        fplan = _blend_plans(p3, p4, ph.blend)
+        target_quat = quat_mul(c.ref_quat, quat_from_rotvec(jnp.array([1.0, 0.0, 0.0]) * ph.rotation_rad))
+        dp = local_controller.eq1_displacements(est.point_m, obs.object_pos_m, obs.object_quat,
+                                                c.ref_pos_m, target_quat)
+        jac = K.actuator_jacobians(self.kin, obs.joint_pos_rad, est.point_m)
+        phi_m, phi_s, smin = self.quality(est, jac, ph.next_active, p)
+        a = jnp.maximum(ph.active, 0)
+        phi = grasp_quality.objective(phi_m[a], phi_s, self.mode_id, cfg.explore.stability_threshold,
+                                      cfg.explore.superposition_weight)
+        exploring = ph.phase == gait.EXPLORE
+        fresh = exploration.init(cfg.explore, jax.random.fold_in(key, ph.visit), phi, est.point_m[a])
+        ex0 = jax.tree.map(lambda f, o: jnp.where(exploring & (ph.tau == 0), f, o), fresh, c.explore)
+        ex1, velocity = exploration.step(cfg.explore, ex0, phi, est.point_m[a], est.normal[a])
+        ex = jax.tree.map(lambda n, o: jnp.where(exploring, n, o), ex1, c.explore)
+        slide = jnp.where(exploring, velocity * cfg.sim.control_dt_s, 0.0)
+        dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
+        dp = jnp.where((is_active & exploring)[:, None], 0.0, dp)  # the slider leaves the object
+        local = local_controller.command(self.kin, p, local, obs, est, fplan, dp, dx_extra)
+        carry = c._replace(local=local, explore=ex)
+        info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
+                           contact_m=est.point_m, target_pos_m=c.ref_pos_m, target_quat=target_quat,
+                           phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi, explore=ex)
+        return carry, local.z, info
