@@ -97,7 +97,7 @@ class Controller:
         phi = grasp_quality.objective(phi_m[a], phi_s, self.mode_id, cfg.explore.stability_threshold,
                                       cfg.explore.superposition_weight)
         exploring = ph.phase == gait.EXPLORE
-        fresh = exploration.init(cfg.explore, jax.random.fold_in(key, ph.visit), phi, est.point_m[a])
+        fresh = exploration.init(cfg.explore, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), phi, est.point_m[a])
         ex0 = jax.tree.map(lambda f, o: jnp.where(exploring & (ph.tau == 0), f, o), fresh, c.explore)
         ex1, velocity = exploration.step(cfg.explore, ex0, phi, est.point_m[a], est.normal[a])
         ex = jax.tree.map(lambda n, o: jnp.where(exploring, n, o), ex1, c.explore)

@@ -1,0 +1,212 @@
+"""A full episode as an init/step pair under lax.scan: sensors -> controller -> physics.
+
+The step reads mjx.Data only to observe (sensors, with noise from an explicit key) and to
+score (ground truth for the metrics); the controller sees Observations alone.
+Keys: episode key = fold_in(PRNGKey(seed), episode index), split into a sensing and an
+exploration key; cycle t's sensor noise uses fold_in(sensing key, t), visit v's random
+initial gradient fold_in(exploration key, v). Results therefore do not depend on batch or
+chunk size.
+
+Metrics per episode (names are the public contract):
+  dropped, diverged, rotation_achieved_rad, position_error_max_m,
+  orientation_error_max_rad, force_error_rms_n, regrasps_completed,
+  explore_phi_gain (per visit), explore_cycles (per visit), meets_bounds
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import gait
+from . import scene as scene_mod
+from .config import Config
+from .controller import ControlInfo, Controller, ControllerCarry
+from .local_controller import ControllerParams
+from .scene import Scene
+from .sensors import Observation, observe, true_contacts
+from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
+
+def episode_key(seed: int, episode) -> jax.Array:
+    return jax.random.fold_in(jax.random.PRNGKey(seed), episode)
+
+
+class Accumulators(NamedTuple):
+    position_error_max_m: jax.Array
+    orientation_error_max_rad: jax.Array
+    force_err_sq_n2: jax.Array
+    force_err_count: jax.Array
+    dropped: jax.Array
+    diverged: jax.Array
+    regrasps_completed: jax.Array
+    explore_phi_gain: jax.Array  # (visits,)
+    explore_cycles: jax.Array  # (visits,)
+    rotation_achieved_rad: jax.Array
+
+
+class EpisodeState(NamedTuple):
+    data: object  # mjx.Data
+    ctrl: ControllerCarry
+    acc: Accumulators
+    t: jax.Array
+    key: jax.Array  # sensing key
+    explore_key: jax.Array
+    obj_quat0: jax.Array  # true initial orientation (palm frame) for the achieved rotation
+
+
+class LogRow(NamedTuple):
+    """One logged cycle (decimated by episode.log_every)."""
+
+    t: jax.Array
+    phase: jax.Array
+    active: jax.Array
+    planned_force_n: jax.Array  # (4,)
+    measured_force_n: jax.Array  # (4,) noisy reading
+    true_force_n: jax.Array  # (4,)
+    object_pos_m: jax.Array  # (3,) true, palm frame
+    target_pos_m: jax.Array  # (3,)
+    rotation_rad: jax.Array  # true rotation about the object's x axis since the start
+    target_rotation_rad: jax.Array
+    phi_m: jax.Array  # (4,)
+    phi_s: jax.Array
+    sigma_min: jax.Array
+    phi: jax.Array
+    contact_obj_m: jax.Array  # (4, 3) true contacts in the object frame (the point cloud)
+    in_contact: jax.Array  # (4,) true
+
+
+def _rotation_about_x(q0, q):
+    """Signed rotation (rad) about the object's own x axis from q0 to q."""
+    rv = quat_to_rotvec(quat_mul(quat_conj(q0), q))
+    return rv[0]
+
+
+class Episode:
+    """init/step of one episode; `run` scans it; `run_batch` vmaps and jits it."""
+
+    def __init__(self, scene: Scene, cfg: Config | None = None):
+        self.scene = scene
+        self.cfg = scene.cfg if cfg is None else cfg
+        self.controller = Controller(self.cfg, scene.kin)
+        self.schedule = self.controller.schedule
+        self.log_every = self.cfg.episode.log_every
+        self.n_logs = -(-self.schedule.total // self.log_every)
+        self.n_cycles = self.n_logs * self.log_every  # padded: the tail holds the final pose
+
+    def init(self, d0, episode) -> EpisodeState:
+        key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
+        obs = observe(self.scene, d0, jax.random.fold_in(key, 0))
+        _, q0 = scene_mod.object_pose_palm(self.scene, d0)
+        v = self.schedule.visits
+        acc = Accumulators(
+            position_error_max_m=jnp.asarray(0.0), orientation_error_max_rad=jnp.asarray(0.0),
+            force_err_sq_n2=jnp.asarray(0.0), force_err_count=jnp.asarray(0),
+            dropped=jnp.asarray(False), diverged=jnp.asarray(False), regrasps_completed=jnp.asarray(0),
+            explore_phi_gain=jnp.zeros(max(v, 1)), explore_cycles=jnp.zeros(max(v, 1), jnp.int32),
+            rotation_achieved_rad=jnp.asarray(0.0),
+        )
+        return EpisodeState(data=d0, ctrl=self.controller.init(jnp.asarray(self.scene.ctrl0), obs), acc=acc,
+                            t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
+
+    def step(self, s: EpisodeState, params: ControllerParams | None = None) -> tuple[EpisodeState, LogRow]:
+        sc, sched = self.scene, self.schedule
+        obs: Observation = observe(sc, s.data, jax.random.fold_in(s.key, s.t))
+        t_ctrl = jnp.minimum(s.t, sched.total - 1)
+        ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
+        d = scene_mod.set_object_fixed(sc, s.data, s.t < sched.fixed)
+        d = scene_mod.step(sc, d, z)
+        acc = self._score(s, d, info)
+        row = self._log_row(s, d, obs, info)
+        return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
+
+    def _truth(self, d):
+        pos, quat = scene_mod.object_pose_palm(self.scene, d)
+        found, force, cpos, _ = true_contacts(self.scene, d)
+        return pos, quat, found, force, cpos
+
+    def _score(self, s: EpisodeState, d, info: ControlInfo) -> Accumulators:
+        a, ph, ep = s.acc, info.phase, self.cfg.episode
+        pos, quat, found, force, _ = self._truth(d)
+        pos_err = jnp.linalg.norm(pos - info.target_pos_m)
+        ori_err = jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat)))
+        diverged = a.diverged | ~jnp.all(jnp.isfinite(d.qpos))
+        released = s.t >= self.schedule.fixed
+        dropped = a.dropped | diverged | (released & ~(pos_err < ep.drop_distance_m))
+        manip = (ph.phase >= gait.RELAX) & ~dropped
+        fingers = jnp.arange(4)
+        passive = (fingers != ph.active) | (ph.phase == gait.REGRIP)
+        ferr = jnp.where(passive, info.planned_force_n - force, 0.0)
+        visit = jnp.maximum(ph.visit, 0)
+        end_explore = (ph.phase == gait.EXPLORE) & (ph.tau == self.schedule.explore - 1)
+        gain = info.phi - info.explore.phi_start
+        end_regrip = (ph.phase == gait.REGRIP) & (ph.tau == self.schedule.regrip - 1) & (s.t < self.schedule.total)
+        regripped = end_regrip & ~dropped & found[jnp.maximum(ph.active, 0)]
+        rot = _rotation_about_x(s.obj_quat0, quat)
+        return Accumulators(
+            position_error_max_m=jnp.where(manip, jnp.maximum(a.position_error_max_m, pos_err), a.position_error_max_m),
+            orientation_error_max_rad=jnp.where(manip, jnp.maximum(a.orientation_error_max_rad, ori_err),
+                                                a.orientation_error_max_rad),
+            force_err_sq_n2=a.force_err_sq_n2 + jnp.where(manip, (ferr**2).sum(), 0.0),
+            force_err_count=a.force_err_count + jnp.where(manip, passive.sum(), 0),
+            dropped=dropped, diverged=diverged,
+            regrasps_completed=a.regrasps_completed + regripped.astype(jnp.int32),
+            explore_phi_gain=a.explore_phi_gain.at[visit].set(jnp.where(end_explore, gain, a.explore_phi_gain[visit])),
+            explore_cycles=a.explore_cycles.at[visit].set(
+                jnp.where(end_explore, info.explore.converged_at, a.explore_cycles[visit])),
+            rotation_achieved_rad=jnp.where(dropped, a.rotation_achieved_rad, rot),
+        )
+
+    def _log_row(self, s: EpisodeState, d, obs: Observation, info: ControlInfo) -> LogRow:
+        pos, quat, found, force, cpos = self._truth(d)
+        contact_obj = (cpos - pos) @ quat_to_mat(quat)  # object frame: R^T (p - o)
+        return LogRow(
+            t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
+            measured_force_n=obs.normal_force_n, true_force_n=force, object_pos_m=pos,
+            target_pos_m=info.target_pos_m, rotation_rad=_rotation_about_x(s.obj_quat0, quat),
+            target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
+            sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=found,
+        )
+
+    def run(self, d0, episode, params: ControllerParams | None = None):
+        """Scan the whole episode; returns (final state, decimated log with n_logs rows)."""
+
+        def block(s, _):
+            def inner(ss, _):
+                ss, row = self.step(ss, params)
+                return ss, row
+
+            s, rows = jax.lax.scan(inner, s, None, length=self.log_every)
+            return s, jax.tree.map(lambda x: x[-1], rows)
+
+        s, log = jax.lax.scan(block, self.init(d0, episode), None, length=self.n_logs)
+        return s, log
+
+    def run_batch_fn(self):
+        """jit(vmap(run)) over (data, episode index)."""
+        return jax.jit(jax.vmap(lambda d, e: self.run(d, e)))
+
+
+def metrics(final: EpisodeState, cfg: Config) -> dict[str, np.ndarray]:
+    """Per-episode metrics as numpy arrays (leading axis: episodes)."""
+    a = jax.tree.map(np.asarray, final.acc)
+    count = np.maximum(a.force_err_count, 1)
+    ep = cfg.episode
+    ok = ~a.dropped & ~a.diverged
+    out = {
+        "dropped": a.dropped, "diverged": a.diverged,
+        "rotation_achieved_rad": a.rotation_achieved_rad,
+        "position_error_max_m": a.position_error_max_m,
+        "orientation_error_max_rad": a.orientation_error_max_rad,
+        "force_error_rms_n": np.sqrt(a.force_err_sq_n2 / count),
+        "regrasps_completed": a.regrasps_completed,
+        "meets_bounds": ok & (a.position_error_max_m < ep.position_bound_m)
+        & (a.orientation_error_max_rad < ep.orientation_bound_rad),
+    }
+    v = gait.schedule(cfg).visits
+    for i in range(v):
+        out[f"explore_phi_gain_{i}"] = a.explore_phi_gain[..., i]
+        out[f"explore_cycles_{i}"] = a.explore_cycles[..., i]
+    return out
