@@ -10,7 +10,9 @@ online estimate of the objective's gradient (paper, section IV-B; DESIGN.md rest
 The update of g is an optimiser step: norm clipping, then a sliding average with a random
 (not zero) initial value. It is written as an optax GradientTransformation, so the
 paper's rule ("paper") and others ("momentum", "adam") are chosen by configuration, and
-so is the estimator ("per_axis" as the paper, or "least_squares" (phi'-phi) dc / |dc|^2).
+so is the estimator ("per_axis" as the paper, or "least_squares" (phi'-phi) dc / |dc|^2,
+which sees only the directional derivative along the path: it climbs but cannot turn
+towards the maximum on its own, see tests/test_exploration_gait.py).
 """
 
 from __future__ import annotations

@@ -1,0 +1,114 @@
+"""Algorithm 1 on an analytic objective over a sphere, and the gait's state sequence."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_regrasp import exploration, gait
+from mjx_regrasp.config import ExplorationConfig, load_config
+
+R = 0.025
+DT = 0.01
+
+
+def _phi(c, u):
+    """Smooth objective on the sphere, maximal at R u (range 0..10, like the normalised measures)."""
+    return 5.0 * (1.0 + jnp.dot(c, u) / R)
+
+
+def _explore_on_sphere(cfg, c0, u, key, cycles, phi_noise=0.0):
+    def body(carry, k):
+        s, c = carry
+        normal = -c / jnp.linalg.norm(c)  # tip centre -> contact: into the object
+        phi = _phi(c, u) + phi_noise * jax.random.normal(k)
+        s, v = exploration.step(cfg, s, phi, c, normal)
+        c = c + v * DT
+        c = R * c / jnp.linalg.norm(c)  # the contact stays on the surface
+        return (s, c), phi
+
+    s0 = exploration.init(cfg, key, _phi(c0, u), c0)
+    (s, c), phis = jax.lax.scan(body, (s0, c0), jax.random.split(key, cycles))
+    return s, c, phis
+
+
+def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator="per_axis", epsilon=0.0)
+    u = jnp.array([0.0, 0.0, 1.0])
+    start_angle = 1.0  # rad from the maximum: 2.5 cm of surface to cover
+    c0 = R * jnp.array([np.sin(start_angle), 0.0, np.cos(start_angle)])
+    s, c, phis = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000))(jax.random.PRNGKey(0))
+    final_angle = float(jnp.arccos(jnp.clip(jnp.dot(c, u) / R, -1, 1)))
+    assert final_angle < 0.15, final_angle
+    assert float(phis[-1]) > float(phis[0]) + 2.0
+    assert int(s.updates) == 4000 // cfg.update_every
+
+
+def test_least_squares_estimator_climbs_along_its_path():
+    """(phi'-phi) dc/|dc|^2 sees only the directional derivative along the motion: it climbs,
+    but cannot turn its direction towards the maximum (the paper's per-axis one can)."""
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator="least_squares", epsilon=0.0)
+    u = jnp.array([0.0, 0.0, 1.0])
+    c0 = R * jnp.array([np.sin(1.0), 0.0, np.cos(1.0)])
+    _, _, phis = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000))(jax.random.PRNGKey(0))
+    assert float(phis[-1]) > float(phis[0]) + 1.0
+
+
+def test_algorithm1_stops_at_epsilon_and_at_n_max():
+    u = jnp.array([0.0, 0.0, 1.0])
+    c0 = R * jnp.array([0.0, 0.0, 1.0])  # at the maximum: the tangential gradient vanishes
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=500, epsilon=5.0)
+    s, _, _ = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 600))(jax.random.PRNGKey(1))
+    assert bool(s.done) and int(s.converged_at) < 500
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=50, epsilon=0.0)
+    s, _, _ = _explore_on_sphere(cfg, c0 * 0 + R * jnp.array([1.0, 0, 0]), u, jax.random.PRNGKey(2), 80)
+    assert bool(s.done) and int(s.converged_at) == 50
+
+
+def test_initial_gradient_is_random_with_configured_sigma():
+    cfg = ExplorationConfig()
+    keys = jax.random.split(jax.random.PRNGKey(3), 3000)
+    g = jax.vmap(lambda k: exploration.init(cfg, k, 0.0, jnp.zeros(3)).g)(keys)
+    np.testing.assert_allclose(np.asarray(g).std(0), cfg.grad_init_std, rtol=0.06)
+
+
+def test_raw_estimates_are_clipped_and_per_axis_is_the_papers():
+    dc = jnp.array([0.001, 0.002, 0.0])
+    est = exploration.estimate_gradient(0, 0.1, dc)
+    np.testing.assert_allclose(np.asarray(est), [100.0, 50.0, 0.0], rtol=1e-6)
+    assert float(jnp.abs(exploration.estimate_gradient(0, 0.1, jnp.zeros(3))).max()) == 0.0  # no division by 0
+    tx = exploration.gradient_filter(ExplorationConfig(grad_max=10.0, smoothing=0.9))
+    st = tx.init(jnp.zeros(3))
+    out, _ = tx.update(jnp.array([300.0, 400.0, 0.0]), st)
+    np.testing.assert_allclose(np.asarray(out), 0.1 * np.array([6.0, 8.0, 0.0]), rtol=1e-5)
+
+
+def test_gait_visits_r_m_f_t_with_s_none_between():
+    cfg = load_config(overrides=["gait.cycles=2"])
+    s = gait.schedule(cfg)
+    ph = jax.vmap(lambda t: gait.at(s, t))(jnp.arange(s.total))
+    phase, active = np.asarray(ph.phase), np.asarray(ph.active)
+    assert (phase[: s.fixed] == gait.FIXED).all() and (phase[s.fixed : s.fixed + s.settle] == gait.SETTLE).all()
+    assert (active[: s.fixed + s.settle] == gait.NONE).all()
+    seq = [int(a) for i, a in enumerate(active) if a != gait.NONE and (i == 0 or active[i - 1] != a)]
+    assert seq == [3, 2, 1, 0] * 2  # R, M, F, T (FINGERS = th, ff, mf, rf)
+    assert gait.state_names(s) == ["S_R", "S_M", "S_F", "S_T"] * 2
+    # each visit: relax -> move -> explore -> regrip, in that order and length
+    v0 = phase[s.fixed + s.settle : s.fixed + s.settle + s.visit_len]
+    runs = [int(p) for i, p in enumerate(v0) if i == 0 or v0[i - 1] != p]
+    assert runs == [gait.RELAX, gait.MOVE, gait.EXPLORE, gait.REGRIP]
+    # the object turns one step per visit, only while moving
+    rot = np.asarray(ph.rotation_rad)
+    assert rot[-1] == pytest.approx(8 * cfg.gait.rotation_step_rad)
+    assert np.all(np.diff(rot) >= -1e-7)
+    assert np.all(np.diff(rot)[phase[1:] != gait.MOVE] == pytest.approx(0.0, abs=1e-7))
+    # the force blend: four-finger plan in S_none, three-finger plan while moving and exploring
+    blend = np.asarray(ph.blend)
+    assert (blend[(phase == gait.MOVE) | (phase == gait.EXPLORE)] == 0).all()
+    assert (blend[phase == gait.SETTLE] == 1).all()
+    # the next explorer defines the next passive set: R -> M -> F -> T -> R
+    nxt = np.asarray(ph.next_active)[phase == gait.EXPLORE]
+    act = active[phase == gait.EXPLORE]
+    assert all(int(n) == [3, 2, 1, 0][([3, 2, 1, 0].index(int(a)) + 1) % 4] for a, n in zip(act, nxt))
