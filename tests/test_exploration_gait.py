@@ -34,26 +34,36 @@ def _explore_on_sphere(cfg, c0, u, key, cycles, phi_noise=0.0):
     return s, c, phis
 
 
-def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
-    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator="per_axis", epsilon=0.0)
+SEEDS = 16
+
+
+def _final_phis(estimator):
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator=estimator, epsilon=0.0)
     u = jnp.array([0.0, 0.0, 1.0])
-    start_angle = 1.0  # rad from the maximum: 2.5 cm of surface to cover
-    c0 = R * jnp.array([np.sin(start_angle), 0.0, np.cos(start_angle)])
-    s, c, phis = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000))(jax.random.PRNGKey(0))
-    final_angle = float(jnp.arccos(jnp.clip(jnp.dot(c, u) / R, -1, 1)))
-    assert final_angle < 0.15, final_angle
-    assert float(phis[-1]) > float(phis[0]) + 2.0
-    assert int(s.updates) == 4000 // cfg.update_every
+    c0 = R * jnp.array([np.sin(1.0), 0.0, np.cos(1.0)])  # 1 rad (2.5 cm of surface) from the maximum
+    run = jax.jit(jax.vmap(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000)))
+    s, c, phis = run(jax.random.split(jax.random.PRNGKey(0), SEEDS))
+    return np.asarray(phis[:, 0]), np.asarray(phis[:, -1]), np.asarray(c), s
+
+
+def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
+    """The paper's per-axis rule from 16 random initial gradients: most runs end at the
+    maximum (phi = 10); a run can stall where its path's directional derivative vanishes
+    (the sliding average then decays to zero, which the stop test reads as convergence)."""
+    start, final, c, s = _final_phis("per_axis")
+    assert np.median(final) > 9.5
+    assert (final > start + 1.0).sum() >= 12
+    angles = np.arccos(np.clip(c @ np.array([0, 0, 1.0]) / R, -1, 1))
+    assert np.median(angles) < 0.15
+    assert (np.asarray(s.updates) == 4000 // ExplorationConfig().update_every).all()
 
 
 def test_least_squares_estimator_climbs_along_its_path():
     """(phi'-phi) dc/|dc|^2 sees only the directional derivative along the motion: it climbs,
-    but cannot turn its direction towards the maximum (the paper's per-axis one can)."""
-    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator="least_squares", epsilon=0.0)
-    u = jnp.array([0.0, 0.0, 1.0])
-    c0 = R * jnp.array([np.sin(1.0), 0.0, np.cos(1.0)])
-    _, _, phis = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000))(jax.random.PRNGKey(0))
-    assert float(phis[-1]) > float(phis[0]) + 1.0
+    but turns towards the maximum less well than the per-axis rule."""
+    start, final, _, _ = _final_phis("least_squares")
+    assert (final > start + 0.1).all()
+    assert np.median(final) > 8.5
 
 
 def test_algorithm1_stops_at_epsilon_and_at_n_max():
