@@ -78,6 +78,71 @@ def _hold(args) -> int:
     return 0
 
 
+def _fresh_out(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ConfigError(f"--out {out} exists and is not empty; choose a new directory")
+    return out
+
+
+def _publish(tmp: Path, out: Path) -> None:
+    """Results appear in `out` only once complete (an interrupted run leaves `out.partial`)."""
+    if out.exists():
+        out.rmdir()  # empty: checked by _fresh_out
+    tmp.replace(out)
+
+
+def _print_summary(doc: dict) -> None:
+    mean, counts = doc["mean"], doc["counts"]
+    print(f"{counts['episodes']} episodes on {doc['backend']} ({doc['device']}), {doc['wall_s']:.1f} s wall: "
+          f"held {counts['held']}, dropped {counts['dropped']}, diverged {counts['diverged']}")
+    keys = ["rotation_achieved_rad", "position_error_max_m", "orientation_error_max_rad", "force_error_rms_n",
+            "regrasps_completed", "meets_bounds"]
+    for k in keys:
+        print(f"  {k:28s} {mean[k]:.4g}" + ("  (fraction)" if k == "meets_bounds" else "  (mean of held)"))
+
+
+def _episode(args) -> int:
+    from .experiments import run_episodes
+
+    cfg = load_config(args.config, args.set)
+    out = _fresh_out(args.out)
+    enable_compilation_cache()
+    tmp = out.with_name(out.name + ".partial")
+    tmp.mkdir(parents=True, exist_ok=True)
+    doc = run_episodes(cfg, tmp)
+    _publish(tmp, out)
+    _print_summary(doc)
+    print(f"wrote {out}/metrics.json and plots")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .config import config_from_dict, merge_overrides
+    from .experiments import REPRODUCE_DEFAULTS, reproduce
+
+    base = {} if args.config is None else to_dict(load_config(args.config))
+    merged = merge_overrides(base, [])
+    for sec, vals in REPRODUCE_DEFAULTS[args.figure].items():
+        merged.setdefault(sec, {}).update(vals)
+    cfg = config_from_dict(merged, args.set)
+    out = _fresh_out(args.out)
+    enable_compilation_cache()
+    tmp = out.with_name(out.name + ".partial")
+    tmp.mkdir(parents=True, exist_ok=True)
+    doc = reproduce(args.figure, cfg, tmp)
+    _publish(tmp, out)
+    _print_summary(doc)
+    if "fig5_fraction_within_bounds" in doc:
+        print(f"  fig5 window (relax R + rotate): {doc['fig5_fraction_within_bounds']:.1%} of episodes within "
+              f"{cfg.episode.position_bound_m * 100:.1f} cm and {cfg.episode.orientation_bound_rad} rad")
+    if "mean_by_objective" in doc:
+        for name, mm in doc["mean_by_objective"].items():
+            print(f"  {name:15s} explore_phi_gain_0 {mm['explore_phi_gain_0']:.3f}")
+    print(f"wrote {out}/{args.figure}.png and {out}/metrics.json")
+    return 0
+
+
 def _render(args) -> int:
     from .render import render_scene
 
@@ -100,6 +165,15 @@ def build_parser() -> argparse.ArgumentParser:
     common(hp)
     hp.add_argument("--out", help="directory for hold_summary.csv and hold.json")
     hp.set_defaults(func=_hold)
+    ep = sub.add_parser("episode", help="run a batch of full episodes; writes metrics.json and plots")
+    common(ep)
+    ep.add_argument("--out", required=True)
+    ep.set_defaults(func=_episode)
+    xp = sub.add_parser("reproduce", help="the paper's figures: fig5, fig6 or fig7")
+    common(xp)
+    xp.add_argument("figure", choices=["fig5", "fig6", "fig7"])
+    xp.add_argument("--out", required=True)
+    xp.set_defaults(func=_reproduce)
     rp = sub.add_parser("render", help="render the scene at the initial grasp to a PNG (headless)")
     common(rp)
     rp.add_argument("--out", default="docs/scene.png")

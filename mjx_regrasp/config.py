@@ -171,9 +171,9 @@ class ControllerConfig(_Section):
     """Local manipulation controller: force plan, PI force, P position, DLS IK, filters."""
 
     _key = "controller"
-    grip_force_n: float = _field(1.0, 0.1, 5.0, doc="mean planned force of the passive fingers")
+    grip_force_n: float = _field(2.0, 0.1, 5.0, doc="mean planned force of the passive fingers")
     touch_force_n: float = _field(0.1, 0.0, 1.0, doc="the exploring finger's normal force (paper: 0.1)")
-    kp_pos: float = _field(0.5, 0.0, 1.0, doc="fraction of the eq. 1 displacement commanded per cycle")
+    kp_pos: float = _field(0.8, 0.0, 1.0, doc="fraction of the eq. 1 displacement commanded per cycle")
     kf_p: float = _field(1e-3, 0.0, 0.05, doc="m/N on the change of force error (velocity-form PI)")
     kf_i: float = _field(3e-4, 0.0, 0.01, doc="m/N per cycle on the force error")
     ik_damping_m: float = _field(0.01, 1e-5, 0.2, doc="DLS damping mu")
@@ -209,11 +209,12 @@ class GaitConfig(_Section):
     _key = "gait"
     order: tuple[str, ...] = _field(("rf", "mf", "ff", "th"), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
+    max_visits: int = _field(0, 0, 100_000, doc="stop after this many finger visits (0: all K cycles)")
     fixed_cycles: int = _field(30, 1, 100_000, doc="grasp with the object welded")
     settle_cycles: int = _field(50, 1, 100_000, doc="released, all four fingers under force control")
-    relax_cycles: int = _field(20, 1, 100_000)
+    relax_cycles: int = _field(50, 1, 100_000)
     move_cycles: int = _field(80, 1, 100_000)
-    regrip_cycles: int = _field(30, 1, 100_000)
+    regrip_cycles: int = _field(50, 1, 100_000)
     rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
 
     def validate(self):

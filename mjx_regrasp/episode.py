@@ -76,6 +76,8 @@ class LogRow(NamedTuple):
     phi: jax.Array
     contact_obj_m: jax.Array  # (4, 3) true contacts in the object frame (the point cloud)
     in_contact: jax.Array  # (4,) true
+    position_error_m: jax.Array  # true object position vs target
+    orientation_error_rad: jax.Array  # angle of q_target^-1 q
 
 
 def _rotation_about_x(q0, q):
@@ -111,16 +113,27 @@ class Episode:
         return EpisodeState(data=d0, ctrl=self.controller.init(jnp.asarray(self.scene.ctrl0), obs), acc=acc,
                             t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
 
-    def step(self, s: EpisodeState, params: ControllerParams | None = None) -> tuple[EpisodeState, LogRow]:
-        sc, sched = self.scene, self.schedule
-        obs: Observation = observe(sc, s.data, jax.random.fold_in(s.key, s.t))
-        t_ctrl = jnp.minimum(s.t, sched.total - 1)
+    def control(self, s: EpisodeState, params: ControllerParams | None = None):
+        """Sensors and controller: (controller carry, servo targets, info, observation)."""
+        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t))
+        t_ctrl = jnp.minimum(s.t, self.schedule.total - 1)
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
-        d = scene_mod.set_object_fixed(sc, s.data, s.t < sched.fixed)
-        d = scene_mod.step(sc, d, z)
+        return ctrl, z, info, obs
+
+    def physics(self, s: EpisodeState, z: jax.Array, model=None):
+        """MJX: the weld switch for phase 1, then the substeps of one cycle."""
+        d = scene_mod.set_object_fixed(self.scene, s.data, s.t < self.schedule.fixed)
+        return scene_mod.step(self.scene, d, z, model)
+
+    def finish(self, s: EpisodeState, d, ctrl: ControllerCarry, info: ControlInfo, obs: Observation):
+        """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
         acc = self._score(s, d, info)
         row = self._log_row(s, d, obs, info)
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
+
+    def step(self, s: EpisodeState, params: ControllerParams | None = None) -> tuple[EpisodeState, LogRow]:
+        ctrl, z, info, obs = self.control(s, params)
+        return self.finish(s, self.physics(s, z), ctrl, info, obs)
 
     def _truth(self, d):
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
@@ -168,6 +181,8 @@ class Episode:
             target_pos_m=info.target_pos_m, rotation_rad=_rotation_about_x(s.obj_quat0, quat),
             target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
             sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=found,
+            position_error_m=jnp.linalg.norm(pos - info.target_pos_m),
+            orientation_error_rad=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat))),
         )
 
     def run(self, d0, episode, params: ControllerParams | None = None):

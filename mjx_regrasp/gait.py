@@ -62,7 +62,8 @@ def schedule(cfg: Config) -> Schedule:
     g = cfg.gait
     return Schedule(
         fixed=g.fixed_cycles, settle=g.settle_cycles, relax=g.relax_cycles, move=g.move_cycles,
-        explore=cfg.explore.max_cycles, regrip=g.regrip_cycles, visits=g.cycles * len(g.order),
+        explore=cfg.explore.max_cycles, regrip=g.regrip_cycles,
+        visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
         order=tuple(FINGERS.index(f) for f in g.order), step_rad=g.rotation_step_rad,
     )
 
