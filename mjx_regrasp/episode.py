@@ -30,6 +30,7 @@ from .scene import Scene
 from .sensors import Observation, observe, true_contacts
 from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
 
+
 def episode_key(seed: int, episode) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(seed), episode)
 

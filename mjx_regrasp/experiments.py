@@ -151,11 +151,14 @@ def fig5(log, cfg: Config, path: Path, m: dict):
     ax.legend(loc="upper left", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    pe, oe = window_errors(log, cfg, s.fixed, t_end)
+    # the paper's bounds are on relaxing R and rotating with T, F, M (the release transient
+    # before it is phase 2, stabilisation, and is shown but not scored)
+    pe, oe = window_errors(log, cfg, s.fixed + s.settle, t_end)
     ok = ~m["dropped"]
     frac = float(((pe < cfg.episode.position_bound_m) & (oe < cfg.episode.orientation_bound_rad) & ok).mean())
     fig.suptitle(f"Fig. 5: relax R, rotate {math.degrees(cfg.gait.rotation_step_rad):.0f} deg with T, F, M "
-                 f"(episode 0 of {len(ok)}); {frac:.0%} of episodes within 0.1 cm and 0.01 rad")
+                 f"(episode 0 of {len(ok)})\nrelax + rotate: {frac:.0%} of episodes within 0.1 cm and 0.01 rad; "
+                 f"worst {pe.max() * 1e3:.2f} mm, {oe.max():.4f} rad")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

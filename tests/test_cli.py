@@ -37,3 +37,28 @@ def test_existing_output_directory_is_refused(tmp_path, capsys):
     assert main(["hold", *SMALL, "--out", str(tmp_path)]) == 2
     assert "exists" in capsys.readouterr().err
     assert (tmp_path / "keep.txt").read_text() == "x"
+
+
+def test_episode_command_writes_metrics_and_plots(tmp_path, capsys):
+    out = tmp_path / "ep"
+    args = ["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=1", "--out", str(out)]
+    assert main(args) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert set(doc) >= {"episodes", "mean", "counts", "config"}
+    assert len(doc["episodes"]) == 2
+    for key in ("dropped", "diverged", "rotation_achieved_rad", "position_error_max_m",
+                "orientation_error_max_rad", "force_error_rms_n", "regrasps_completed",
+                "explore_phi_gain_0", "explore_cycles_0"):
+        assert key in doc["episodes"][0]
+    assert doc["config"]["gait"]["max_visits"] == 1
+    assert (out / "trace_fig5_style.png").stat().st_size > 10_000
+    assert not (tmp_path / "ep.partial").exists()
+    assert "2 episodes" in capsys.readouterr().out
+
+
+def test_reproduce_rejects_unknown_figure(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "fig9", "--out", "x"])
+    assert e.value.code == 2

@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_regrasp import force_planner, grasp_quality as gq
+from mjx_regrasp import force_planner
+from mjx_regrasp import grasp_quality as gq
 
 L = 0.03
 REL = 1e-4  # float32 determinants of O(1) 6x6 matrices

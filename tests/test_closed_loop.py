@@ -1,0 +1,108 @@
+"""The controller closed with physics: it holds the sphere through a whole gait cycle with
+the paper's noise, meets the paper's error bounds, and C MuJoCo agrees with MJX."""
+
+import ast
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_regrasp import controller as controller_mod
+from mjx_regrasp import experiments, mujoco_driver
+from mjx_regrasp.episode import Episode, metrics
+from mjx_regrasp.sensors import observe
+
+BATCH = 2
+POSITION_BOUND_M = 1e-3  # the paper: < 0.1 cm
+ORIENTATION_BOUND_RAD = 0.01  # the paper: < 0.01 rad
+ROTATION_TOL_RAD = np.radians(0.5)  # achieved vs commanded 4 x 5 deg
+FORCE_RMS_MAX_N = 0.2  # planned vs true normal force of the passive fingers
+
+
+@pytest.fixture(scope="module")
+def mjx_batch(cfg, scene):
+    m, log, _ = experiments.run_batch(cfg, BATCH, scene=scene)
+    return m, log
+
+
+def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
+    m, log = mjx_batch
+    assert not m["dropped"].any() and not m["diverged"].any()
+    target = 4 * cfg.gait.rotation_step_rad
+    np.testing.assert_allclose(m["rotation_achieved_rad"], target, atol=ROTATION_TOL_RAD)
+    assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
+    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
+    assert (m["force_error_rms_n"] < FORCE_RMS_MAX_N).all()
+    assert (m["regrasps_completed"] == 4).all()
+    assert m["meets_bounds"].all()
+    # the noise really is there: measured forces scatter around the true ones by ~0.1 N
+    resid = log["measured_force_n"] - log["true_force_n"]
+    on = log["in_contact"]
+    assert 0.07 < resid[on].std() < 0.13
+
+
+def test_exploring_finger_keeps_the_touch_force(cfg, mjx_batch):
+    from mjx_regrasp import gait
+
+    _, log = mjx_batch
+    sel = log["phase"] == gait.EXPLORE
+    act = log["active"][sel]
+    true_f = np.take_along_axis(log["true_force_n"][sel], act[:, None], 1)[:, 0]
+    assert abs(true_f.mean() - cfg.controller.touch_force_n) < 0.05
+    # measured 0.90 of explore cycles in contact: at 0.1 N the sliding tip lifts off briefly
+    # and the force loop brings it back (the paper's hybrid controller does the same)
+    assert (log["in_contact"][sel][np.arange(act.size), act]).mean() > 0.8
+
+
+def test_c_mujoco_reaches_the_same_outcome(cfg, scene, mjx_batch):
+    """The same controller functions driving mujoco.mj_step in a sequential loop."""
+    m_mjx, _ = mjx_batch
+    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0)
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
+                                                               abs=ROTATION_TOL_RAD)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
+    assert int(m["regrasps_completed"]) == 4
+
+
+def test_controller_step_jit_vmap_consistency(scene, cfg):
+    from mjx_regrasp import scene as scene_mod
+
+    ctl = controller_mod.Controller(cfg, scene.kin)
+    d = scene_mod.reset(scene)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    obs = jax.vmap(lambda k: observe(scene, d, k))(keys)
+    z0 = jnp.asarray(scene.ctrl0)
+    carry = jax.vmap(lambda o: ctl.init(z0, o))(obs)
+    t = jnp.asarray(cfg.gait.fixed_cycles + cfg.gait.settle_cycles + 3)  # relaxing R
+    batched = jax.jit(jax.vmap(lambda c, o: ctl.step(c, o, t, keys[0])))(carry, obs)
+    for i in range(3):
+        one = jax.jit(lambda c, o: ctl.step(c, o, t, keys[0]))(jax.tree.map(lambda x: x[i], carry),
+                                                                jax.tree.map(lambda x: x[i], obs))
+        np.testing.assert_allclose(np.asarray(batched[1][i]), np.asarray(one[1]), atol=1e-6)
+    # different noise, different commands
+    assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))
+
+
+CONTROLLER_MODULES = ["controller", "local_controller", "exploration", "force_planner", "grasp_quality",
+                      "gait", "kinematics"]
+
+
+@pytest.mark.parametrize("name", CONTROLLER_MODULES)
+def test_controller_modules_never_import_the_simulator(name):
+    """The controller sees Observations: no mjx.Data, no object model."""
+    src = (Path(controller_mod.__file__).parent / f"{name}.py").read_text()
+    imported = set()
+    for node in ast.walk(ast.parse(src)):
+        if isinstance(node, ast.Import):
+            imported |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(("." * node.level) + (node.module or ""))
+    forbidden = {"mujoco.mjx", ".scene", "scene", ".episode", ".mujoco_driver"}
+    assert not (imported & forbidden), imported & forbidden
+    if name != "kinematics":  # kinematics reads the hand's MjModel once, at construction
+        assert "mujoco" not in imported
