@@ -192,6 +192,7 @@ class ExplorationConfig(_Section):
     stability_threshold: float = _field(0.5, 0.0, 1e6, doc="phi_s (normalised) above which phi_m is followed")
     superposition_weight: float = _field(0.5, 0.0, 1.0, doc="weight of phi_m in the linear superposition")
     eta: float = _field(5e-5, 0.0, 1.0, doc="gain: commanded contact speed (m/s) per unit gradient (1/m)")
+    max_speed_m_s: float = _field(0.01, 0.0, 1.0, doc="slide speed limit (the force loop must keep up)")
     update_every: int = _field(10, 1, 1000, doc="n: control cycles between gradient re-estimates")
     max_cycles: int = _field(100, 1, 100_000, doc="N_max")
     grad_init_std: float = _field(15.0, 0.0, 1e4, doc="sigma of the random initial gradient, 1/m (paper: 0.15 per cm)")

@@ -91,7 +91,10 @@ class Controller:
         target_quat = quat_mul(c.ref_quat, quat_from_rotvec(jnp.array([1.0, 0.0, 0.0]) * ph.rotation_rad))
         dp = local_controller.eq1_displacements(est.point_m, obs.object_pos_m, obs.object_quat,
                                                 c.ref_pos_m, target_quat)
-        jac = K.actuator_jacobians(self.kin, obs.joint_pos_rad, est.point_m)
+        # manipulability of each fingertip (sphere centre): a function of the measured joint
+        # angles alone, so the 3 mm tactile noise does not enter the finite differences
+        centres = K.tip_centres(self.kin, obs.joint_pos_rad)
+        jac = K.actuator_jacobians(self.kin, obs.joint_pos_rad, centres)
         phi_m, phi_s, smin = self.quality(est, jac, ph.next_active, p)
         a = jnp.maximum(ph.active, 0)
         phi = grasp_quality.objective(phi_m[a], phi_s, self.mode_id, cfg.explore.stability_threshold,

@@ -27,7 +27,7 @@ from .config import Config
 from .controller import ControlInfo, Controller, ControllerCarry
 from .local_controller import ControllerParams
 from .scene import Scene
-from .sensors import Observation, observe, true_contacts
+from .sensors import NoiseParams, Observation, observe, true_contacts
 from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
 
 
@@ -99,9 +99,9 @@ class Episode:
         self.n_logs = -(-self.schedule.total // self.log_every)
         self.n_cycles = self.n_logs * self.log_every  # padded: the tail holds the final pose
 
-    def init(self, d0, episode) -> EpisodeState:
+    def init(self, d0, episode, noise: NoiseParams | None = None) -> EpisodeState:
         key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
-        obs = observe(self.scene, d0, jax.random.fold_in(key, 0))
+        obs = observe(self.scene, d0, jax.random.fold_in(key, 0), noise)
         _, q0 = scene_mod.object_pose_palm(self.scene, d0)
         v = self.schedule.visits
         acc = Accumulators(
@@ -114,9 +114,11 @@ class Episode:
         return EpisodeState(data=d0, ctrl=self.controller.init(jnp.asarray(self.scene.ctrl0), obs), acc=acc,
                             t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
 
-    def control(self, s: EpisodeState, params: ControllerParams | None = None):
-        """Sensors and controller: (controller carry, servo targets, info, observation)."""
-        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t))
+    def control(self, s: EpisodeState, params: ControllerParams | None = None, noise: NoiseParams | None = None):
+        """Sensors and controller: (controller carry, servo targets, info, observation).
+
+        `params` and `noise` (arrays) override the config's gains and noise: sweeps vmap them."""
+        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t), noise)
         t_ctrl = jnp.minimum(s.t, self.schedule.total - 1)
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
         return ctrl, z, info, obs
@@ -132,8 +134,9 @@ class Episode:
         row = self._log_row(s, d, obs, info)
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
 
-    def step(self, s: EpisodeState, params: ControllerParams | None = None) -> tuple[EpisodeState, LogRow]:
-        ctrl, z, info, obs = self.control(s, params)
+    def step(self, s: EpisodeState, params: ControllerParams | None = None,
+             noise: NoiseParams | None = None) -> tuple[EpisodeState, LogRow]:
+        ctrl, z, info, obs = self.control(s, params, noise)
         return self.finish(s, self.physics(s, z), ctrl, info, obs)
 
     def _truth(self, d):
@@ -186,18 +189,18 @@ class Episode:
             orientation_error_rad=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat))),
         )
 
-    def run(self, d0, episode, params: ControllerParams | None = None):
+    def run(self, d0, episode, params: ControllerParams | None = None, noise: NoiseParams | None = None):
         """Scan the whole episode; returns (final state, decimated log with n_logs rows)."""
 
         def block(s, _):
             def inner(ss, _):
-                ss, row = self.step(ss, params)
+                ss, row = self.step(ss, params, noise)
                 return ss, row
 
             s, rows = jax.lax.scan(inner, s, None, length=self.log_every)
             return s, jax.tree.map(lambda x: x[-1], rows)
 
-        s, log = jax.lax.scan(block, self.init(d0, episode), None, length=self.n_logs)
+        s, log = jax.lax.scan(block, self.init(d0, episode, noise), None, length=self.n_logs)
         return s, log
 
     def run_batch_fn(self):

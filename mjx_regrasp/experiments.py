@@ -234,7 +234,9 @@ def fig7(log, cfg: Config, path: Path):
 
 REPRODUCE_DEFAULTS = {
     "fig5": {"episode": {"batch": 64, "log_every": 1}},
-    "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"max_visits": 1}},
+    # fig6 studies the exploration alone (the paper's Fig. 6): a faster slide (eta 2e-4) shows
+    # the trend within N_max; over whole gait cycles that eta costs bounds (see README)
+    "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"max_visits": 1}, "explore": {"eta": 2e-4}},
     "fig7": {"episode": {"batch": 8, "log_every": 2}},
 }
 

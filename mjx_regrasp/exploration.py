@@ -123,6 +123,8 @@ def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal) -> tup
     converged_at = jnp.where(newly, jnp.minimum(i, cfg.max_cycles), s.converged_at)
     done = s.done | stop
     velocity = jnp.where(done, 0.0, cfg.eta) * g_tangent
+    speed = jnp.linalg.norm(velocity)
+    velocity = velocity * jnp.minimum(1.0, cfg.max_speed_m_s / jnp.maximum(speed, 1e-12))
     s = ExploreState(i=i, g=g, opt_state=opt_state, phi=phi, c=c, phi_start=s.phi_start, done=done,
                      converged_at=converged_at, updates=s.updates + do_update.astype(jnp.int32))
     return s, velocity

@@ -1,0 +1,405 @@
+"""Sweeps: many noisy episodes over grids / random samples of config keys, chunk by chunk,
+into a resumable results store with per-point statistics.
+
+Sweep file (TOML):
+    name = "gains"
+    episodes_per_point = 64
+    seed = 0
+    chunk_size = 256                # episodes per device call
+    [base]                          # any Config keys (sections as in the config)
+    gait = { cycles = 1 }
+    [[grid]]                        # cartesian product of all grid axes
+    key = "controller.kp_pos"
+    values = [0.4, 0.8]
+    [random]                        # optional: `samples` points, each axis drawn independently
+    samples = 8
+    [[random.axes]]
+    key = "noise.force_std_n"
+    low = 0.05
+    high = 0.3
+    log = false
+
+Traced keys (controller.*, noise.*) are batched with vmap: all their points share one
+compile. Any other key (object, grasp, explore, gait, sim, ...) changes the compiled
+program or the model; points are grouped by those values, one compile per group.
+
+Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) (common random numbers
+across points, so points differ by their parameters, not their noise draws); results do
+not depend on chunk or batch size beyond float32 rounding.
+
+Store (DIR): chunks/*.parquet (one per finished chunk, written atomically), manifest.json,
+and when all chunks are done episodes.parquet, summary.parquet and summary.csv.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import itertools
+import json
+import math
+import os
+import subprocess
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import ConfigError, config_from_dict, merge_overrides, to_dict
+
+TRACED_SECTIONS = ("controller", "noise")
+SUCCESS = "meets_bounds"
+
+
+@dataclasses.dataclass(frozen=True)
+class GridAxis:
+    key: str
+    values: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomAxis:
+    key: str
+    low: float
+    high: float
+    log: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    base: dict
+    grid: tuple[GridAxis, ...]
+    random_axes: tuple[RandomAxis, ...]
+    samples: int
+    episodes_per_point: int
+    seed: int
+    chunk_size: int
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
+                "seed": self.seed, "chunk_size": self.chunk_size,
+                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid],
+                "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]}}
+
+
+def _int(d, key, lo, default=None):
+    v = d.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{key}: expected an integer, got {v!r}")
+    if v < lo:
+        raise ConfigError(f"{key}: expected >= {lo}, got {v!r}")
+    return v
+
+
+def _check_key(key: str, where: str) -> None:
+    probe = {}
+    node = probe
+    parts = key.split(".")
+    if len(parts) < 2:
+        raise ConfigError(f"{where}: key {key!r} must be section.field")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = None
+    # unknown keys raise here; the value itself is validated per point later
+    try:
+        config_from_dict(merge_overrides({}, [f"{key}=0"]))
+    except ConfigError as e:
+        if "unknown key" in str(e) or "expected a table" in str(e):
+            raise ConfigError(f"{where}: {e}") from None
+
+
+def parse_sweep(data: dict[str, Any]) -> SweepSpec:
+    allowed = {"name", "base", "grid", "random", "episodes_per_point", "seed", "chunk_size"}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ConfigError(f"unknown sweep key {unknown[0]}; allowed: {sorted(allowed)}")
+    base = data.get("base", {})
+    if not isinstance(base, dict):
+        raise ConfigError("base: expected a table of config keys")
+    config_from_dict(base)  # validate the base config
+    grid = []
+    for i, ax in enumerate(data.get("grid", [])):
+        if not isinstance(ax, dict) or set(ax) - {"key", "values"} or "key" not in ax:
+            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}}")
+        _check_key(ax["key"], f"grid[{i}]")
+        vals = ax.get("values")
+        if not isinstance(vals, list) or not vals:
+            raise ConfigError(f"grid[{i}] ({ax['key']}): values must be a non-empty list")
+        grid.append(GridAxis(ax["key"], tuple(vals)))
+    rnd = data.get("random", {})
+    if not isinstance(rnd, dict):
+        raise ConfigError("random: expected a table")
+    raxes = []
+    for i, ax in enumerate(rnd.get("axes", [])):
+        if not isinstance(ax, dict) or set(ax) - {"key", "low", "high", "log"} or "key" not in ax:
+            raise ConfigError(f"random.axes[{i}]: expected {{key, low, high, log}}")
+        _check_key(ax["key"], f"random.axes[{i}]")
+        lo, hi = ax.get("low"), ax.get("high")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)) or not lo < hi:
+            raise ConfigError(f"random.axes[{i}] ({ax['key']}): expected numbers low < high, got {lo!r}, {hi!r}")
+        if ax.get("log", False) and lo <= 0:
+            raise ConfigError(f"random.axes[{i}] ({ax['key']}): log sampling needs low > 0")
+        raxes.append(RandomAxis(ax["key"], float(lo), float(hi), bool(ax.get("log", False))))
+    samples = _int(rnd, "samples", 1, 1) if raxes else 0
+    keys = [a.key for a in grid] + [a.key for a in raxes]
+    if len(set(keys)) != len(keys):
+        raise ConfigError(f"an axis key appears twice: {keys}")
+    return SweepSpec(
+        name=str(data.get("name", "sweep")), base=base, grid=tuple(grid), random_axes=tuple(raxes),
+        samples=samples, episodes_per_point=_int(data, "episodes_per_point", 1, 16),
+        seed=_int(data, "seed", 0, 0), chunk_size=_int(data, "chunk_size", 1, 64),
+    )
+
+
+def load_sweep(path: str | Path, overrides=()) -> SweepSpec:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"sweep file {p} does not exist")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"sweep file {p}: invalid TOML: {e}") from e
+    return parse_sweep(merge_overrides(data, overrides))
+
+
+def points(spec: SweepSpec) -> list[dict[str, Any]]:
+    """Parameter points: the grid's cartesian product, times `samples` random draws."""
+    grid = [dict(zip([a.key for a in spec.grid], combo)) for combo in itertools.product(*[a.values for a in spec.grid])]
+    if not spec.random_axes:
+        return grid
+    rng = np.random.default_rng(spec.seed)
+    out = []
+    for g in grid:
+        for _ in range(spec.samples):
+            p = dict(g)
+            for a in spec.random_axes:
+                u = rng.uniform()
+                p[a.key] = float(math.exp(math.log(a.low) + u * (math.log(a.high) - math.log(a.low)))
+                                 if a.log else a.low + u * (a.high - a.low))
+            out.append(p)
+    return out
+
+
+def point_config(spec: SweepSpec, point: dict[str, Any]):
+    overrides = [f"{k}={json.dumps(v)}" for k, v in point.items()]
+    try:
+        return config_from_dict(merge_overrides(spec.base, overrides))
+    except ConfigError as e:
+        raise ConfigError(f"sweep point {point}: {e}") from None
+
+
+def static_signature(point: dict[str, Any]) -> tuple:
+    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if k.split(".")[0] not in TRACED_SECTIONS))
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    group: int
+    index: int
+    episodes: tuple[tuple[int, int], ...]  # (point, episode) pairs
+
+    @property
+    def name(self) -> str:
+        return f"g{self.group:03d}_c{self.index:05d}.parquet"
+
+
+def plan_chunks(spec: SweepSpec, pts: list[dict]) -> tuple[list[list[int]], list[Chunk]]:
+    """Deterministic chunking: points grouped by static signature, episodes in order."""
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(pts):
+        groups.setdefault(static_signature(p), []).append(i)
+    group_points = list(groups.values())
+    chunks = []
+    for g, idx in enumerate(group_points):
+        pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point)]
+        for c in range(0, len(pairs), spec.chunk_size):
+            chunks.append(Chunk(g, c // spec.chunk_size, tuple(pairs[c : c + spec.chunk_size])))
+    return group_points, chunks
+
+
+# ----------------------------------------------------------------- statistics
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    from scipy import stats
+
+    if n == 0:
+        return (math.nan, math.nan)
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def mean_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
+    from scipy import stats
+
+    x = np.asarray(x, float)
+    n = x.size
+    if n == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(x.mean())
+    if n < 2:
+        return (m, math.nan, math.nan)
+    se = float(x.std(ddof=1) / math.sqrt(n))
+    if se == 0:
+        return (m, m, m)
+    lo, hi = stats.t.interval(confidence, n - 1, loc=m, scale=se)
+    return (m, float(lo), float(hi))
+
+
+def summarize(episodes, axis_keys: list[str]):
+    """Per point: n, drops, divergences, success rate (Wilson 95 %), metric means (t 95 %)
+    over held episodes only (dropped or diverged ones are counted, never averaged)."""
+    import pandas as pd
+
+    metric_cols = [c for c in episodes.columns if c not in {"point", "episode", "seed", *axis_keys}
+                   and c not in {"dropped", "diverged", SUCCESS}]
+    rows = []
+    for p, df in episodes.groupby("point", sort=True):
+        held = ~(df["dropped"] | df["diverged"])
+        row = {"point": p, **{k: df[k].iloc[0] for k in axis_keys}, "n": len(df),
+               "dropped": int(df["dropped"].sum()), "diverged": int(df["diverged"].sum()), "held": int(held.sum())}
+        k = int((df[SUCCESS] & held).sum())
+        lo, hi = wilson_interval(k, len(df))
+        row.update({"success_rate": k / len(df), "success_ci_low": lo, "success_ci_high": hi})
+        for c in metric_cols:
+            m, lo, hi = mean_interval(df.loc[held, c].to_numpy())
+            row.update({f"{c}_mean": m, f"{c}_ci_low": lo, f"{c}_ci_high": hi})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------- runner
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parent).stdout.strip()
+    except Exception:
+        return None
+
+
+def _write_atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    _write_atomic(path, lambda p: p.write_text(json.dumps(doc, indent=1, default=str)))
+
+
+def prepare_dir(out: Path, resume: bool, spec: SweepSpec) -> dict:
+    """Refuse to overwrite; on resume, check that the store belongs to the same sweep."""
+    manifest_path = out / "manifest.json"
+    if out.exists() and any(out.iterdir()):
+        if not resume:
+            raise ConfigError(f"{out} exists; pass --resume to continue it, or choose a new directory")
+        if not manifest_path.is_file():
+            raise ConfigError(f"{out} is not a sweep store (no manifest.json)")
+        manifest = json.loads(manifest_path.read_text())
+        if manifest["spec"] != json.loads(json.dumps(spec.as_dict())):
+            raise ConfigError(f"{out} holds a different sweep; --resume needs the same sweep file and overrides")
+        return manifest
+    return {}
+
+
+def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
+              after_chunk=None) -> Path:
+    """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook."""
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    import pandas as pd
+    from tqdm import tqdm
+
+    from . import __version__
+    from . import scene as scene_mod
+    from .episode import Episode, metrics
+    from .local_controller import ControllerParams
+    from .sensors import NoiseParams
+
+    pts = points(spec)
+    cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
+    manifest = prepare_dir(out, resume, spec)
+    group_points, chunks = plan_chunks(spec, pts)
+    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat()
+    manifest = manifest or {
+        "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, "package_version": __version__,
+        "git_commit": _git_commit(), "jax": jax.__version__, "mujoco": mujoco.__version__,
+        "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(), "started": now,
+        "chunks_total": len(chunks), "chunks_done": [],
+    }
+    manifest.setdefault("resumed", [])
+    if resume:
+        manifest["resumed"].append(now)
+    done = {c.name for c in chunks if (out / "chunks" / c.name).is_file()}
+    manifest["chunks_done"] = sorted(done)
+    _write_json(out / "manifest.json", manifest)
+    axis_keys = list(pts[0].keys()) if pts else []
+    todo = [c for c in chunks if c.name not in done]
+    bar = tqdm(total=sum(len(c.episodes) for c in chunks), initial=sum(len(c.episodes) for c in chunks
+               if c.name in done), unit="ep", disable=not progress, desc=spec.name)
+    compiled: dict[int, Any] = {}
+    for n_chunk, chunk in enumerate(todo):
+        g = chunk.group
+        if g not in compiled:
+            cfg = cfgs[group_points[g][0]]
+            sc = scene_mod.make_scene(cfg)
+            ep = Episode(sc, cfg)
+
+            def run_one(d, e, params, noise, ep=ep):
+                return ep.run(d, e, params, noise)[0].acc
+
+            compiled[g] = (cfg, sc, jax.jit(jax.vmap(run_one)), scene_mod.reset(sc, spec.chunk_size))
+        cfg, sc, fn, d0 = compiled[g]
+        pairs = list(chunk.episodes)
+        pad = spec.chunk_size - len(pairs)
+        pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
+        params = [ControllerParams.from_config(cfgs[p].controller) for p, _ in pairs_padded]
+        noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
+        stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
+        acc = fn(d0, jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise))
+
+        class _Final:  # metrics() reads .acc
+            pass
+
+        fin = _Final()
+        fin.acc = jax.tree.map(lambda a: a[: len(pairs)], acc)
+        m = metrics(fin, cfg)
+        df = pd.DataFrame({"point": [p for p, _ in pairs], "episode": [e for _, e in pairs],
+                           "seed": spec.seed})
+        for k in axis_keys:
+            df[k] = [pts[p][k] for p, _ in pairs]
+        for k, v in m.items():
+            df[k] = np.asarray(v)
+        _write_atomic(out / "chunks" / chunk.name, lambda p, df=df: df.to_parquet(p, index=False))
+        manifest["chunks_done"] = sorted(set(manifest["chunks_done"]) | {chunk.name})
+        _write_json(out / "manifest.json", manifest)
+        bar.update(len(pairs))
+        if after_chunk is not None:
+            after_chunk(n_chunk)
+    bar.close()
+    finalize(out, axis_keys)
+    manifest["finished"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
+    _write_json(out / "manifest.json", manifest)
+    return out
+
+
+def finalize(out: Path, axis_keys: list[str]) -> None:
+    import pandas as pd
+
+    files = sorted((out / "chunks").glob("*.parquet"))
+    episodes = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+    episodes = episodes.sort_values(["point", "episode"]).reset_index(drop=True)
+    if episodes.duplicated(["point", "episode"]).any():
+        raise RuntimeError(f"{out}: duplicated episodes in the chunk files")
+    _write_atomic(out / "episodes.parquet", lambda p: episodes.to_parquet(p, index=False))
+    summary = summarize(episodes, axis_keys)
+    _write_atomic(out / "summary.parquet", lambda p: summary.to_parquet(p, index=False))
+    _write_atomic(out / "summary.csv", lambda p: summary.to_csv(p, index=False))
