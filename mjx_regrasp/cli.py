@@ -143,6 +143,25 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    spec = load_sweep(args.file, args.set)
+    out = Path(args.out)
+    enable_compilation_cache()
+    run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
+    import pandas as pd
+
+    summary = pd.read_csv(out / "summary.csv")
+    cols = [c for c in summary.columns if c in ("point", "n", "held", "dropped", "diverged", "success_rate",
+                                                "success_ci_low", "success_ci_high")]
+    axis = [c for c in summary.columns if "." in c and not c.endswith(("_mean", "_ci_low", "_ci_high"))]
+    extra = ["position_error_max_m_mean", "orientation_error_max_rad_mean", "rotation_achieved_rad_mean"]
+    print(summary[cols[:1] + axis + cols[1:] + [c for c in extra if c in summary]].to_string(index=False))
+    print(f"wrote {out}/episodes.parquet, summary.parquet, summary.csv, manifest.json")
+    return 0
+
+
 def _render(args) -> int:
     from .render import render_scene
 
@@ -174,6 +193,14 @@ def build_parser() -> argparse.ArgumentParser:
     xp.add_argument("figure", choices=["fig5", "fig6", "fig7"])
     xp.add_argument("--out", required=True)
     xp.set_defaults(func=_reproduce)
+    sp = sub.add_parser("sweep", help="run a sweep file into a resumable results store")
+    sp.add_argument("file")
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a sweep-file key, e.g. --set episodes_per_point=8 or base.gait.cycles=2")
+    sp.set_defaults(func=_sweep)
     rp = sub.add_parser("render", help="render the scene at the initial grasp to a PNG (headless)")
     common(rp)
     rp.add_argument("--out", default="docs/scene.png")
