@@ -1,0 +1,181 @@
+"""Sweep files, the chunked store, resume after a crash, and the statistics."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mjx_regrasp import sweep
+from mjx_regrasp.cli import main
+from mjx_regrasp.config import ConfigError
+
+# a short episode: one finger visit of 35 control cycles (same program as a long one, less to run)
+TINY_BASE = {
+    "gait": {"max_visits": 1, "fixed_cycles": 5, "settle_cycles": 5, "relax_cycles": 5, "move_cycles": 5,
+             "regrip_cycles": 5},
+    "explore": {"max_cycles": 10},
+}
+# Different vmap batch sizes reorder float32 sums in the contact solve and the dynamics
+# amplifies that (measured: 5e-4 rad in the achieved rotation over 35 cycles). Tolerances by unit:
+CHUNK_ATOL = {"_rad": 2e-3, "_m": 2e-4, "_n": 2e-2}
+CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
+
+
+def _spec(**kw):
+    d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
+         "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
+    d.update(kw)
+    return sweep.parse_sweep(d)
+
+
+def test_points_grid_and_random_are_deterministic():
+    spec = sweep.parse_sweep({"grid": [{"key": "controller.kp_pos", "values": [0.4, 0.8]},
+                                       {"key": "noise.force_std_n", "values": [0.1, 0.2, 0.3]}],
+                              "random": {"samples": 2, "axes": [{"key": "explore.eta", "low": 1e-5, "high": 1e-3,
+                                                                 "log": True}]}})
+    pts = sweep.points(spec)
+    assert len(pts) == 2 * 3 * 2
+    assert pts == sweep.points(spec)
+    assert all(1e-5 <= p["explore.eta"] <= 1e-3 for p in pts)
+    groups, chunks = sweep.plan_chunks(spec, pts)
+    assert len(groups) == len({p["explore.eta"] for p in pts})  # eta is static: one group per value
+
+
+@pytest.mark.parametrize("data, fragment", [
+    ({"grid": [{"key": "controller.kp_pos", "values": []}]}, "values must be a non-empty list"),
+    ({"grid": [{"key": "controller.kpos", "values": [1.0]}]}, "unknown key controller.kpos"),
+    ({"grid": [{"key": "kp_pos", "values": [1.0]}]}, "must be section.field"),
+    ({"chunk_size": 0}, "chunk_size: expected >= 1"),
+    ({"episodes_per_point": 0}, "episodes_per_point: expected >= 1"),
+    ({"episodes": 3}, "unknown sweep key episodes"),
+    ({"random": {"samples": 2, "axes": [{"key": "noise.force_std_n", "low": 0.3, "high": 0.1}]}}, "low < high"),
+    ({"base": {"noise": {"force_std_n": -1.0}}}, "noise.force_std_n: expected >= 0.0"),
+])
+def test_bad_sweep_files_name_the_key(data, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        sweep.parse_sweep(data)
+
+
+@pytest.mark.parametrize("key, values, fragment", [
+    ("explore.smoothing", "[0.5, 1.0]", "explore.smoothing: expected < 1.0"),
+    ("noise.contact_pos_std_m", "[0.001, -0.001]", "noise.contact_pos_std_m: expected >= 0.0"),
+])
+def test_out_of_range_axis_value_exits_2_and_writes_nothing(tmp_path, capsys, key, values, fragment):
+    f = tmp_path / "s.toml"
+    f.write_text(f'[[grid]]\nkey = "{key}"\nvalues = {values}\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(f), "--out", str(out)]) == 2
+    assert fragment in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_wilson_and_t_intervals_match_closed_forms():
+    k, n, z = 7, 20, 1.959963984540054
+    p = k / n
+    centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
+    lo, hi = sweep.wilson_interval(k, n)
+    assert lo == pytest.approx(centre - half, rel=1e-9) and hi == pytest.approx(centre + half, rel=1e-9)
+    x = np.array([1.0, 2.0, 4.0, 7.0, 11.0])
+    m, lo, hi = sweep.mean_interval(x)
+    t4 = 2.7764451051977987  # t_{0.975, 4}
+    se = x.std(ddof=1) / math.sqrt(5)
+    assert (m, lo, hi) == pytest.approx((x.mean(), x.mean() - t4 * se, x.mean() + t4 * se), rel=1e-9)
+
+
+def test_summary_counts_drops_and_excludes_them_from_means():
+    df = pd.DataFrame({"point": [0, 0, 0, 0], "episode": [0, 1, 2, 3], "seed": 0, "controller.kp_pos": 0.5,
+                       "dropped": [False, False, True, False], "diverged": [False, False, False, True],
+                       "meets_bounds": [True, False, False, False],
+                       "position_error_max_m": [1e-4, 3e-4, 5.0, np.nan]})
+    s = sweep.summarize(df, ["controller.kp_pos"]).iloc[0]
+    assert (s["n"], s["held"], s["dropped"], s["diverged"]) == (4, 2, 1, 1)
+    assert s["position_error_max_m_mean"] == pytest.approx(2e-4)
+    assert s["success_rate"] == pytest.approx(0.25)
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "store"
+    sweep.run_sweep(_spec(), out, progress=False)
+    return pd.read_parquet(out / "episodes.parquet"), out
+
+
+def test_store_layout_and_manifest(reference_run):
+    episodes, out = reference_run
+    assert len(episodes) == 6 and set(episodes["point"]) == {0, 1}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["chunks_total"] == 3 and len(manifest["chunks_done"]) == 3 and "finished" in manifest
+    for k in ("package_version", "jax", "mujoco", "device", "started", "git_commit"):
+        assert k in manifest
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["n"]) == [3, 3]
+    assert {"success_ci_low", "success_ci_high", "position_error_max_m_ci_low"} <= set(summary.columns)
+
+
+def test_existing_store_is_refused_without_resume(reference_run):
+    _, out = reference_run
+    with pytest.raises(ConfigError, match="--resume"):
+        sweep.run_sweep(_spec(), out, progress=False)
+    with pytest.raises(ConfigError, match="different sweep"):
+        sweep.run_sweep(_spec(seed=2), out, resume=True, progress=False)
+
+
+def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, reference_run):
+    ref, _ = reference_run
+    out = tmp_path / "store"
+
+    def crash(i):
+        if i == 0:
+            raise KeyboardInterrupt("simulated crash after the first chunk")
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(_spec(), out, progress=False, after_chunk=crash)
+    assert len(list((out / "chunks").glob("*.parquet"))) == 1 and not (out / "episodes.parquet").exists()
+    # a crash in the middle of writing the next chunk leaves a temporary file behind
+    (out / "chunks" / "g000_c00001.parquet.tmp").write_bytes(b"partial")
+    sweep.run_sweep(_spec(), out, resume=True, progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
+
+
+def test_results_do_not_depend_on_chunk_size(tmp_path, reference_run):
+    ref, _ = reference_run
+    out = tmp_path / "store"
+    sweep.run_sweep(_spec(chunk_size=3), out, progress=False)
+    got = pd.read_parquet(out / "episodes.parquet")
+    for c in ref.columns:
+        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
+            assert (got[c] == ref[c]).all(), c
+        else:
+            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
+            if atol is None:
+                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
+            else:
+                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
+
+
+def test_sigkill_then_resume(tmp_path, reference_run):
+    ref, _ = reference_run
+    f = tmp_path / "s.toml"
+    import tomli_w
+
+    f.write_text(tomli_w.dumps(_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
+    out = tmp_path / "store"
+    cmd = [sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 600
+    # kill it as soon as the first chunk is on disk (between chunks or inside the next one)
+    while time.time() < deadline and proc.poll() is None and not list(out.glob("chunks/*.parquet")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "episodes.parquet").exists(), "the run finished before it could be killed"
+    assert main(["sweep", str(f), "--out", str(out), "--resume", "--no-progress"]) == 0
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
