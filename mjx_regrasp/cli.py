@@ -158,7 +158,33 @@ def _sweep(args) -> int:
     axis = [c for c in summary.columns if "." in c and not c.endswith(("_mean", "_ci_low", "_ci_high"))]
     extra = ["position_error_max_m_mean", "orientation_error_max_rad_mean", "rotation_achieved_rad_mean"]
     print(summary[cols[:1] + axis + cols[1:] + [c for c in extra if c in summary]].to_string(index=False))
+    from .plots import plot_sweep
+
+    figs = plot_sweep(out)
     print(f"wrote {out}/episodes.parquet, summary.parquet, summary.csv, manifest.json")
+    print(f"figures: {', '.join(str(f) for f in figs)}")
+    return 0
+
+
+def _plot(args) -> int:
+    from .plots import plot_sweep, plot_traces
+
+    store = Path(args.dir)
+    if not (store / "summary.parquet").is_file():
+        raise ConfigError(f"{store} is not a finished sweep store (no summary.parquet)")
+    picks = []
+    for t in args.trace:
+        try:
+            p, e = (int(x) for x in t.split(":"))
+        except ValueError:
+            raise ConfigError(f"--trace {t!r}: expected POINT:EPISODE, e.g. 0:3") from None
+        picks.append((p, e))
+    paths = plot_sweep(store)
+    if picks:
+        enable_compilation_cache()
+        paths += plot_traces(store, picks)
+    for p in paths:
+        print(f"wrote {p}")
     return 0
 
 
@@ -201,6 +227,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a sweep-file key, e.g. --set episodes_per_point=8 or base.gait.cycles=2")
     sp.set_defaults(func=_sweep)
+    pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes")
+    pp.add_argument("dir")
+    pp.add_argument("--trace", action="append", default=[], metavar="POINT:EPISODE",
+                    help="re-simulate and trace this episode (repeatable)")
+    pp.set_defaults(func=_plot)
     rp = sub.add_parser("render", help="render the scene at the initial grasp to a PNG (headless)")
     common(rp)
     rp.add_argument("--out", default="docs/scene.png")

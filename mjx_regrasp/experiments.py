@@ -34,16 +34,15 @@ def with_overrides(cfg: Config, **sections) -> Config:
     return config_from_dict(d)
 
 
-def run_batch(cfg: Config, batch: int | None = None, scene=None):
-    """Run `batch` episodes (indices 0..batch-1) in MJX; returns (metrics, log, wall_s).
-
-    metrics: dict name -> (B,) numpy; log: dict field -> (B, T, ...) numpy.
+def run_batch(cfg: Config, batch: int | None = None, scene=None, episodes=None):
+    """Run `batch` episodes (indices 0..batch-1, or the given `episodes`) in MJX;
+    returns (metrics, log, wall_s). metrics: name -> (B,); log: field -> (B, T, ...).
     """
-    batch = cfg.episode.batch if batch is None else batch
+    idx = jnp.arange(cfg.episode.batch if batch is None else batch) if episodes is None else jnp.asarray(episodes)
     sc = scene_mod.make_scene(cfg) if scene is None else scene
     ep = Episode(sc, cfg)
     t0 = time.perf_counter()
-    final, log = ep.run_batch_fn()(scene_mod.reset(sc, batch), jnp.arange(batch))
+    final, log = ep.run_batch_fn()(scene_mod.reset(sc, int(idx.size)), idx)
     final = jax.block_until_ready(final)
     wall = time.perf_counter() - t0
     return metrics(final, cfg), {k: np.asarray(v) for k, v in log._asdict().items()}, wall

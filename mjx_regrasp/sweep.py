@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, config_from_dict, merge_overrides, to_dict
+from .config import ConfigError, config_from_dict, merge_overrides
 
 TRACED_SECTIONS = ("controller", "noise")
 SUCCESS = "meets_bounds"
@@ -328,7 +328,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     manifest = prepare_dir(out, resume, spec)
     group_points, chunks = plan_chunks(spec, pts)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
-    now = datetime.datetime.now(datetime.timezone.utc).isoformat()
+    now = datetime.datetime.now(datetime.UTC).isoformat()
     manifest = manifest or {
         "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, "package_version": __version__,
         "git_commit": _git_commit(), "jax": jax.__version__, "mujoco": mujoco.__version__,
@@ -386,7 +386,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             after_chunk(n_chunk)
     bar.close()
     finalize(out, axis_keys)
-    manifest["finished"] = datetime.datetime.now(datetime.timezone.utc).isoformat()
+    manifest["finished"] = datetime.datetime.now(datetime.UTC).isoformat()
     _write_json(out / "manifest.json", manifest)
     return out
 

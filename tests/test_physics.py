@@ -13,17 +13,20 @@ from mjx_regrasp import scene as scene_mod
 CYCLES = 60  # 300 physics steps of 2 ms
 QPOS_TOL_X64 = 1e-5  # same algorithms in float64: agreement to solver tolerance
 SENSOR_TOL_X64_N = 1e-3
-QPOS_TOL_F32 = 3e-3  # float32 constraint solve on stiff contacts: measured ~5e-4 rad over 300 steps
-SENSOR_TOL_F32_N = 0.15  # measured ~0.05 N
+QPOS_TOL_F32 = 2e-3  # float32 constraint solve on stiff contacts: measured 5e-4 over 300 steps
+SENSOR_TOL_F32_N = 0.02  # after release; measured 3e-3 N
 QPOS_TOL_WARP = 2e-4  # warp float32: measured ~1e-5
 SENSOR_TOL_WARP_N = 5e-3
 
 
-def _mj_rollout(scene, cycles):
+def _mj_rollout(scene, cycles, fixed_cycles=None):
     m = scene.mj_model
     d = scene_mod.mj_reset(scene)
-    for _ in range(cycles * scene.cfg.sim.substeps):
-        mujoco.mj_step(m, d)
+    fixed_cycles = cycles if fixed_cycles is None else fixed_cycles
+    for t in range(cycles):
+        d.eq_active[scene.index.hold_weld] = int(t < fixed_cycles)
+        for _ in range(scene.cfg.sim.substeps):
+            mujoco.mj_step(m, d)
     return d
 
 
@@ -57,10 +60,15 @@ def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
 
 
 def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
+    """20 cycles welded, 40 released. While the object is welded the contact forces are
+    statically indeterminate (weld + four contacts), so float32 and float64 solves pick
+    different (equally valid) distributions, up to 1 N apart; the float64 test above checks
+    that phase. Released, the forces are determined and float32 agrees to ~3e-3 N."""
     d = scene_mod.reset(scene)
-    zs, fixed = _hold_targets(scene, CYCLES)
+    zs, _ = _hold_targets(scene, CYCLES)
+    fixed = jnp.arange(CYCLES) < 20
     d = _scan_fn(scene)(d, zs, fixed)
-    ref = _mj_rollout(scene, CYCLES)
+    ref = _mj_rollout(scene, CYCLES, fixed_cycles=20)
     np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_F32)
     np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_F32_N)
 

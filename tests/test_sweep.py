@@ -179,3 +179,22 @@ def test_sigkill_then_resume(tmp_path, reference_run):
     assert not (out / "episodes.parquet").exists(), "the run finished before it could be killed"
     assert main(["sweep", str(f), "--out", str(out), "--resume", "--no-progress"]) == 0
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
+
+
+@pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper"])
+def test_shipped_sweep_files_parse_and_validate(name):
+    from pathlib import Path
+
+    spec = sweep.load_sweep(Path(__file__).resolve().parent.parent / "sweeps" / f"{name}.toml")
+    pts = sweep.points(spec)
+    assert pts and all(sweep.point_config(spec, p) for p in pts)
+    if name == "paper":
+        assert spec.episodes_per_point * len(pts) >= 1000
+
+
+def test_plot_writes_one_figure_per_axis(reference_run, tmp_path):
+    from mjx_regrasp.plots import plot_sweep
+
+    _, out = reference_run
+    paths = plot_sweep(out, tmp_path)
+    assert [p.name for p in paths] == ["vs_controller_kp_pos.png"] and paths[0].stat().st_size > 20_000
