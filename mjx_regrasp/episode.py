@@ -208,9 +208,10 @@ class Episode:
         return jax.jit(jax.vmap(lambda d, e: self.run(d, e)))
 
 
-def metrics(final: EpisodeState, cfg: Config) -> dict[str, np.ndarray]:
-    """Per-episode metrics as numpy arrays (leading axis: episodes)."""
-    a = jax.tree.map(np.asarray, final.acc)
+def metrics(final: EpisodeState | Accumulators, cfg: Config) -> dict[str, np.ndarray]:
+    """Per-episode metrics as numpy arrays (leading axis: episodes), from a final state or
+    its accumulators."""
+    a = jax.tree.map(np.asarray, final.acc if isinstance(final, EpisodeState) else final)
     count = np.maximum(a.force_err_count, 1)
     ep = cfg.episode
     ok = ~a.dropped & ~a.diverged

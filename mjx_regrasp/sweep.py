@@ -365,13 +365,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
         stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
         acc = fn(d0, jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise))
-
-        class _Final:  # metrics() reads .acc
-            pass
-
-        fin = _Final()
-        fin.acc = jax.tree.map(lambda a: a[: len(pairs)], acc)
-        m = metrics(fin, cfg)
+        n_real = len(pairs)
+        m = metrics(jax.tree.map(lambda a, n=n_real: a[:n], acc), cfg)
         df = pd.DataFrame({"point": [p for p, _ in pairs], "episode": [e for _, e in pairs],
                            "seed": spec.seed})
         for k in axis_keys:
