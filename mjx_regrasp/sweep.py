@@ -346,6 +346,9 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     bar = tqdm(total=sum(len(c.episodes) for c in chunks), initial=sum(len(c.episodes) for c in chunks
                if c.name in done), unit="ep", disable=not progress, desc=spec.name)
     compiled: dict[int, Any] = {}
+    n_dev = len(jax.devices())
+    padded = -(-spec.chunk_size // n_dev) * n_dev  # every device gets the same number of episodes
+    manifest["devices"] = n_dev
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in compiled:
@@ -356,10 +359,13 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             def run_one(d, e, params, noise, ep=ep):
                 return ep.run(d, e, params, noise)[0].acc
 
-            compiled[g] = (cfg, sc, jax.jit(jax.vmap(run_one)), scene_mod.reset(sc, spec.chunk_size))
+            shard = episode_sharding(cfg.sim.impl)
+            fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+            d0 = scene_mod.reset(sc, padded)
+            compiled[g] = (cfg, sc, fn, d0 if shard is None else jax.device_put(d0, shard))
         cfg, sc, fn, d0 = compiled[g]
         pairs = list(chunk.episodes)
-        pad = spec.chunk_size - len(pairs)
+        pad = padded - len(pairs)
         pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
         params = [ControllerParams.from_config(cfgs[p].controller) for p, _ in pairs_padded]
         noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
@@ -384,6 +390,22 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     manifest["finished"] = datetime.datetime.now(datetime.UTC).isoformat()
     _write_json(out / "manifest.json", manifest)
     return out
+
+
+def episode_sharding(impl: str):
+    """Shard the episode (leading) axis over every local device: one Mesh axis, NamedSharding
+    under jit (not pmap). None on a single device. Multi-host: call
+    jax.distributed.initialize() first and jax.devices() spans all hosts (see README)."""
+    import jax
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devices = jax.devices()
+    if len(devices) == 1:
+        return None
+    if impl == "warp":
+        raise ConfigError("sim.impl='warp' runs on one device per process here; run one process per GPU")
+    mesh = Mesh(np.array(devices), ("episodes",))
+    return NamedSharding(mesh, PartitionSpec("episodes"))
 
 
 def finalize(out: Path, axis_keys: list[str]) -> None:

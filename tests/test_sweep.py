@@ -16,15 +16,17 @@ from mjx_regrasp import sweep
 from mjx_regrasp.cli import main
 from mjx_regrasp.config import ConfigError
 
-# a short episode: one finger visit of 35 control cycles (same program as a long one, less to run)
+# a short episode: one finger visit of 110 control cycles (same program as a long one, less to run)
 TINY_BASE = {
-    "gait": {"max_visits": 1, "fixed_cycles": 5, "settle_cycles": 5, "relax_cycles": 5, "move_cycles": 5,
-             "regrip_cycles": 5},
-    "explore": {"max_cycles": 10},
+    "gait": {"max_visits": 1, "fixed_cycles": 10, "settle_cycles": 20, "relax_cycles": 20, "move_cycles": 20,
+             "regrip_cycles": 20},
+    "explore": {"max_cycles": 20},
 }
 # Different vmap batch sizes reorder float32 sums in the contact solve and the dynamics
-# amplifies that (measured: 5e-4 rad in the achieved rotation over 35 cycles). Tolerances by unit:
-CHUNK_ATOL = {"_rad": 2e-3, "_m": 2e-4, "_n": 2e-2}
+# amplifies that (measured: 2.5e-3 rad in the achieved rotation, i.e. 3 % of one 5 deg step, and
+# 0.02 N in one episode's force-error RMS, for another chunk size and for a 2-device mesh alike).
+# Per-episode values are therefore equal only to these tolerances in float32. Tolerances by unit:
+CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2}
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
 
@@ -198,3 +200,29 @@ def test_plot_writes_one_figure_per_axis(reference_run, tmp_path):
     _, out = reference_run
     paths = plot_sweep(out, tmp_path)
     assert [p.name for p in paths] == ["vs_controller_kp_pos.png"] and paths[0].stat().st_size > 20_000
+
+
+def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_run):
+    """XLA_FLAGS=--xla_force_host_platform_device_count=2: the chunk's episode axis is split
+    over a 2-device mesh. Same episodes and flags; values within the chunk-size tolerances
+    (each device runs a smaller float32 batch)."""
+    import tomli_w
+
+    ref, _ = reference_run
+    f = tmp_path / "s.toml"
+    f.write_text(tomli_w.dumps(_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
+    out = tmp_path / "store"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
+                   env=env, check=True, capture_output=True)
+    assert json.loads((out / "manifest.json").read_text())["devices"] == 2
+    got = pd.read_parquet(out / "episodes.parquet")
+    for c in ref.columns:
+        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
+            assert (got[c] == ref[c]).all(), c
+        else:
+            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
+            if atol is None:
+                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
+            else:
+                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
