@@ -148,6 +148,10 @@ def _sweep(args) -> int:
 
     spec = load_sweep(args.file, args.set)
     out = Path(args.out)
+    if args.coordinator:
+        import jax
+
+        jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
     enable_compilation_cache()
     run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
     import pandas as pd
@@ -224,6 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True)
     sp.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--coordinator", help="multi-host: HOST:PORT of process 0 (jax.distributed.initialize)")
+    sp.add_argument("--num-processes", type=int, default=1)
+    sp.add_argument("--process-id", type=int, default=0)
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a sweep-file key, e.g. --set episodes_per_point=8 or base.gait.cycles=2")
     sp.set_defaults(func=_sweep)

@@ -371,6 +371,13 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
         stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
         acc = fn(d0, jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise))
+        if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
+            from jax.experimental import multihost_utils
+
+            acc = multihost_utils.process_allgather(acc, tiled=True)
+        if jax.process_index() != 0:  # only the first process writes the store
+            bar.update(len(pairs))
+            continue
         n_real = len(pairs)
         m = metrics(jax.tree.map(lambda a, n=n_real: a[:n], acc), cfg)
         df = pd.DataFrame({"point": [p for p, _ in pairs], "episode": [e for _, e in pairs],
