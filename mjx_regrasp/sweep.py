@@ -40,13 +40,12 @@ import json
 import math
 import os
 import subprocess
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, config_from_dict, merge_overrides
+from .config import ConfigError, config_from_dict, merge_overrides, read_toml
 
 TRACED_SECTIONS = ("controller", "noise")
 SUCCESS = "meets_bounds"
@@ -154,14 +153,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
 
 
 def load_sweep(path: str | Path, overrides=()) -> SweepSpec:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sweep file {p} does not exist")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"sweep file {p}: invalid TOML: {e}") from e
-    return parse_sweep(merge_overrides(data, overrides))
+    return parse_sweep(merge_overrides(read_toml(path, "sweep file"), overrides))
 
 
 def points(spec: SweepSpec) -> list[dict[str, Any]]:

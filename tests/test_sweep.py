@@ -30,6 +30,19 @@ CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2}
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
 
+def _assert_equivalent(got, ref):
+    """Same episodes; flags and counts equal, values within the float32 tolerances above."""
+    for c in ref.columns:
+        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
+            assert (got[c] == ref[c]).all(), c
+        else:
+            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
+            if atol is None:
+                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
+            else:
+                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
+
+
 def _spec(**kw):
     d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
          "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
@@ -152,15 +165,7 @@ def test_results_do_not_depend_on_chunk_size(tmp_path, reference_run):
     out = tmp_path / "store"
     sweep.run_sweep(_spec(chunk_size=3), out, progress=False)
     got = pd.read_parquet(out / "episodes.parquet")
-    for c in ref.columns:
-        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
-            assert (got[c] == ref[c]).all(), c
-        else:
-            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
-            if atol is None:
-                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
-            else:
-                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
+    _assert_equivalent(got, ref)
 
 
 def test_sigkill_then_resume(tmp_path, reference_run):
@@ -217,12 +222,4 @@ def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_r
                    env=env, check=True, capture_output=True)
     assert json.loads((out / "manifest.json").read_text())["devices"] == 2
     got = pd.read_parquet(out / "episodes.parquet")
-    for c in ref.columns:
-        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
-            assert (got[c] == ref[c]).all(), c
-        else:
-            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
-            if atol is None:
-                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
-            else:
-                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
+    _assert_equivalent(got, ref)
