@@ -331,8 +331,3 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -
     """Defaults, then the TOML file (if any), then the dotted overrides."""
     data = {} if path is None else read_toml(path)
     return config_from_dict(data, overrides)
-
-
-def replace(cfg, **changes):
-    """dataclasses.replace that re-runs validation (frozen configs stay valid)."""
-    return dataclasses.replace(cfg, **changes)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
-import math
 from pathlib import Path
 
 import jax
@@ -284,14 +283,3 @@ def object_pose_palm(scene: Scene, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
     mujoco.mju_mat2Quat(palm_quat, idx.palm_rot.reshape(-1))
     palm_conj = jnp.asarray(palm_quat * np.array([1, -1, -1, -1]))
     return pos, quat_mul(palm_conj, d.xquat[idx.object_body])
-
-
-def grasp_summary(scene: Scene) -> dict:
-    """What the initial grasp is, in numbers (for logs and the README)."""
-    return {
-        "object_radius_m": scene.cfg.object.radius_m,
-        "object_mass_kg": scene.cfg.object.mass_kg,
-        "object_pos_palm_m": list(scene.cfg.grasp.object_pos_palm_m),
-        "azimuth_deg": [math.degrees(a) for a in scene.cfg.grasp.azimuth_rad],
-        "squeeze_m": scene.cfg.grasp.squeeze_m,
-    }
