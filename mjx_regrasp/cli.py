@@ -118,11 +118,10 @@ def _episode(args) -> int:
 
 
 def _reproduce(args) -> int:
-    from .config import config_from_dict, merge_overrides
+    from .config import config_from_dict
     from .experiments import REPRODUCE_DEFAULTS, reproduce
 
-    base = {} if args.config is None else to_dict(load_config(args.config))
-    merged = merge_overrides(base, [])
+    merged = {} if args.config is None else to_dict(load_config(args.config))
     for sec, vals in REPRODUCE_DEFAULTS[args.figure].items():
         merged.setdefault(sec, {}).update(vals)
     cfg = config_from_dict(merged, args.set)

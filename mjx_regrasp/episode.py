@@ -81,6 +81,19 @@ class LogRow(NamedTuple):
     orientation_error_rad: jax.Array  # angle of q_target^-1 q
 
 
+class _Truth(NamedTuple):
+    """Ground truth of one physics state (scoring and logs only, never the controller)."""
+
+    pos: jax.Array
+    quat: jax.Array
+    found: jax.Array
+    force: jax.Array
+    contact: jax.Array
+    pos_err: jax.Array
+    ori_err: jax.Array
+    rotation: jax.Array
+
+
 def _rotation_about_x(q0, q):
     """Signed rotation (rad) about the object's own x axis from q0 to q."""
     rv = quat_to_rotvec(quat_mul(quat_conj(q0), q))
@@ -130,8 +143,9 @@ class Episode:
 
     def finish(self, s: EpisodeState, d, ctrl: ControllerCarry, info: ControlInfo, obs: Observation):
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
-        acc = self._score(s, d, info)
-        row = self._log_row(s, d, obs, info)
+        truth = self._truth(s, d, info)  # once per cycle, shared by scoring and logging
+        acc = self._score(s, d, info, truth)
+        row = self._log_row(s, obs, info, truth)
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
 
     def step(self, s: EpisodeState, params: ControllerParams | None = None,
@@ -139,16 +153,19 @@ class Episode:
         ctrl, z, info, obs = self.control(s, params, noise)
         return self.finish(s, self.physics(s, z), ctrl, info, obs)
 
-    def _truth(self, d):
+    def _truth(self, s: EpisodeState, d, info: ControlInfo) -> _Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
         found, force, cpos, _ = true_contacts(self.scene, d)
-        return pos, quat, found, force, cpos
+        return _Truth(
+            pos=pos, quat=quat, found=found, force=force, contact=cpos,
+            pos_err=jnp.linalg.norm(pos - info.target_pos_m),
+            ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat))),
+            rotation=_rotation_about_x(s.obj_quat0, quat),
+        )
 
-    def _score(self, s: EpisodeState, d, info: ControlInfo) -> Accumulators:
+    def _score(self, s: EpisodeState, d, info: ControlInfo, tr: _Truth) -> Accumulators:
         a, ph, ep = s.acc, info.phase, self.cfg.episode
-        pos, quat, found, force, _ = self._truth(d)
-        pos_err = jnp.linalg.norm(pos - info.target_pos_m)
-        ori_err = jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat)))
+        found, force, pos_err, ori_err = tr.found, tr.force, tr.pos_err, tr.ori_err
         diverged = a.diverged | ~jnp.all(jnp.isfinite(d.qpos))
         released = s.t >= self.schedule.fixed
         dropped = a.dropped | diverged | (released & ~(pos_err < ep.drop_distance_m))
@@ -161,7 +178,6 @@ class Episode:
         gain = info.phi - info.explore.phi_start
         end_regrip = (ph.phase == gait.REGRIP) & (ph.tau == self.schedule.regrip - 1) & (s.t < self.schedule.total)
         regripped = end_regrip & ~dropped & found[jnp.maximum(ph.active, 0)]
-        rot = _rotation_about_x(s.obj_quat0, quat)
         return Accumulators(
             position_error_max_m=jnp.where(manip, jnp.maximum(a.position_error_max_m, pos_err), a.position_error_max_m),
             orientation_error_max_rad=jnp.where(manip, jnp.maximum(a.orientation_error_max_rad, ori_err),
@@ -173,20 +189,18 @@ class Episode:
             explore_phi_gain=a.explore_phi_gain.at[visit].set(jnp.where(end_explore, gain, a.explore_phi_gain[visit])),
             explore_cycles=a.explore_cycles.at[visit].set(
                 jnp.where(end_explore, info.explore.converged_at, a.explore_cycles[visit])),
-            rotation_achieved_rad=jnp.where(dropped, a.rotation_achieved_rad, rot),
+            rotation_achieved_rad=jnp.where(dropped, a.rotation_achieved_rad, tr.rotation),
         )
 
-    def _log_row(self, s: EpisodeState, d, obs: Observation, info: ControlInfo) -> LogRow:
-        pos, quat, found, force, cpos = self._truth(d)
-        contact_obj = (cpos - pos) @ quat_to_mat(quat)  # object frame: R^T (p - o)
+    def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: _Truth) -> LogRow:
+        contact_obj = (tr.contact - tr.pos) @ quat_to_mat(tr.quat)  # object frame: R^T (p - o)
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
-            measured_force_n=obs.normal_force_n, true_force_n=force, object_pos_m=pos,
-            target_pos_m=info.target_pos_m, rotation_rad=_rotation_about_x(s.obj_quat0, quat),
+            measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos,
+            target_pos_m=info.target_pos_m, rotation_rad=tr.rotation,
             target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
-            sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=found,
-            position_error_m=jnp.linalg.norm(pos - info.target_pos_m),
-            orientation_error_rad=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat))),
+            sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=tr.found,
+            position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err,
         )
 
     def run(self, d0, episode, params: ControllerParams | None = None, noise: NoiseParams | None = None):

@@ -125,10 +125,11 @@ def fig5(log, cfg: Config, path: Path, m: dict):
     t_end = s.fixed + s.settle + s.relax + s.move
     sel = log["t"][0] < t_end
     t = _time_s(log, cfg)[sel]
+    window = {k: v[:, sel] for k, v in log.items()}
     fig, axes = plt.subplots(4, 2, figsize=(12, 10), sharex=True)
     for i, f in enumerate(FINGERS):
         ax = axes[i, 0]
-        _shade_phases(ax, {k: v[:, sel] for k, v in log.items()}, cfg)
+        _shade_phases(ax, window, cfg)
         ax.plot(t, log["planned_force_n"][0, sel, i], "r-", lw=1.5, label="planned")
         ax.plot(t, log["measured_force_n"][0, sel, i], "b:", lw=1, label="measured (noisy)")
         ax.plot(t, log["true_force_n"][0, sel, i], "k-", lw=0.6, alpha=0.6, label="true")
@@ -138,12 +139,12 @@ def fig5(log, cfg: Config, path: Path, m: dict):
     pos = (log["object_pos_m"][0, sel] - log["target_pos_m"][0, sel]) * 1e3
     for k, name in enumerate("xyz"):
         ax = axes[k, 1]
-        _shade_phases(ax, {kk: v[:, sel] for kk, v in log.items()}, cfg)
+        _shade_phases(ax, window, cfg)
         ax.plot(t, log["object_pos_m"][0, sel, k] * 1e3, "b:", label="actual")
         ax.plot(t, log["target_pos_m"][0, sel, k] * 1e3, "r-", label="target")
         ax.set_ylabel(f"object {name} [mm]\n(error max {np.abs(pos[:, k]).max():.2f})")
     ax = axes[3, 1]
-    _shade_phases(ax, {kk: v[:, sel] for kk, v in log.items()}, cfg)
+    _shade_phases(ax, window, cfg)
     ax.plot(t, np.degrees(log["rotation_rad"][0, sel]), "b:", label="actual")
     ax.plot(t, np.degrees(log["target_rotation_rad"][0, sel]), "r-", label="target")
     ax.set_ylabel("rotation about object x [deg]")

@@ -93,14 +93,8 @@ def _int(d, key, lo, default=None):
 
 
 def _check_key(key: str, where: str) -> None:
-    probe = {}
-    node = probe
-    parts = key.split(".")
-    if len(parts) < 2:
+    if len(key.split(".")) < 2:
         raise ConfigError(f"{where}: key {key!r} must be section.field")
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-    node[parts[-1]] = None
     # unknown keys raise here; the value itself is validated per point later
     try:
         config_from_dict(merge_overrides({}, [f"{key}=0"]))
