@@ -1,0 +1,78 @@
+"""Per finger visit: where each true contact sits on the sphere and how close each finger's
+actuators are to their limits, over several gait cycles, with C MuJoCo (sequential, ~15 s).
+
+    python scripts/gait_drift.py [--set gait.cycles=6] [--set gait.rotation_step_rad=0] ...
+
+Angles are measured about the object centre in the palm frame: `plane` is the angle in the
+grasp plane (palm x-z, about the rotation axis, palm y), `elev` the angle out of it (palm y is
+up: gravity is -y). `margin` is each actuator's target in [0, 1] of its range. This is the
+evidence behind issue 3's note on multi-cycle drift (contacts creep even at zero rotation).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_regrasp import episode as episode_mod
+from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.cli import enable_compilation_cache
+from mjx_regrasp.config import FINGERS, load_config
+from mjx_regrasp.mujoco_driver import MjView
+from mjx_regrasp.sensors import true_contacts
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = ap.parse_args(argv)
+    enable_compilation_cache()
+    cfg = load_config(overrides=["gait.cycles=6", *a.set])
+    sc = scene_mod.make_scene(cfg)
+    ep = episode_mod.Episode(sc)
+    sch, m, md = ep.schedule, sc.mj_model, scene_mod.mj_reset(sc)
+    s = jax.jit(ep.init)(MjView.of(md), jnp.asarray(0))
+    control, finish = jax.jit(ep.control), jax.jit(ep.finish)
+    lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
+    mask = np.asarray(sc.kin.act_mask)
+
+    def report(tag):
+        view = MjView.of(md)
+        pos, _ = scene_mod.object_pose_palm(sc, view)
+        _, force, cpos, _ = true_contacts(sc, view)
+        rel = np.asarray(cpos) - np.asarray(pos)
+        plane = np.degrees(np.arctan2(rel[:, 2], rel[:, 0]))
+        elev = np.degrees(np.arcsin(np.clip(rel[:, 1] / np.maximum(np.linalg.norm(rel, axis=1), 1e-9), -1, 1)))
+        z01 = (np.asarray(s.ctrl.local.z) - lo) / (hi - lo)
+        print(f"{tag:8s} rot {np.degrees(float(s.acc.rotation_achieved_rad)):6.1f} deg  "
+              + "  ".join(f"{FINGERS[f]} {plane[f]:7.1f}/{elev[f]:5.1f} {float(force[f]):4.2f}N" for f in range(4))
+              + "\n         margin " + "  ".join(f"{FINGERS[f]}:" + ",".join(f"{v:.2f}" for v in z01[mask[f]])
+                                          for f in range(4)), flush=True)
+
+    print("per finger: plane/elev angle (deg), true normal force")
+    for t in range(ep.n_cycles):
+        ctrl, z, info, obs = control(s)
+        md.ctrl[sc.index.actuators] = np.asarray(z)
+        md.eq_active[sc.index.hold_weld] = int(t < sch.fixed)
+        for _ in range(cfg.sim.substeps):
+            mujoco.mj_step(m, md)
+        s, _ = finish(s, MjView.of(md), ctrl, info, obs)
+        u = t - sch.fixed - sch.settle
+        if u == -1:
+            report("start")
+        elif u >= 0 and u % sch.visit_len == sch.visit_len - 1 and u < sch.visits * sch.visit_len:
+            v = u // sch.visit_len
+            report(f"v{v} {FINGERS[sch.order[v % len(sch.order)]]}")
+        if bool(s.acc.dropped):
+            report("DROPPED")
+            break
+    print(f"dropped={bool(s.acc.dropped)} rotation={np.degrees(float(s.acc.rotation_achieved_rad)):.1f} deg "
+          f"regrasps={int(s.acc.regrasps_completed)}")
+
+
+if __name__ == "__main__":
+    main()
