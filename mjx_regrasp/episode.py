@@ -112,7 +112,8 @@ class Episode:
         self.n_logs = -(-self.schedule.total // self.log_every)
         self.n_cycles = self.n_logs * self.log_every  # padded: the tail holds the final pose
 
-    def init(self, d0, episode, noise: NoiseParams | None = None) -> EpisodeState:
+    def init(self, d0, episode, noise: NoiseParams | None = None, ctrl0: jax.Array | None = None) -> EpisodeState:
+        """`ctrl0` (14,) overrides the scene's initial servo targets (a batched model's own grasp)."""
         key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
         obs = observe(self.scene, d0, jax.random.fold_in(key, 0), noise)
         _, q0 = scene_mod.object_pose_palm(self.scene, d0)
@@ -124,7 +125,8 @@ class Episode:
             explore_phi_gain=jnp.zeros(max(v, 1)), explore_cycles=jnp.zeros(max(v, 1), jnp.int32),
             rotation_achieved_rad=jnp.asarray(0.0),
         )
-        return EpisodeState(data=d0, ctrl=self.controller.init(jnp.asarray(self.scene.ctrl0), obs), acc=acc,
+        z0 = jnp.asarray(self.scene.ctrl0 if ctrl0 is None else ctrl0)
+        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs), acc=acc,
                             t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
 
     def control(self, s: EpisodeState, params: ControllerParams | None = None, noise: NoiseParams | None = None):
@@ -149,9 +151,9 @@ class Episode:
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
 
     def step(self, s: EpisodeState, params: ControllerParams | None = None,
-             noise: NoiseParams | None = None) -> tuple[EpisodeState, LogRow]:
+             noise: NoiseParams | None = None, model=None) -> tuple[EpisodeState, LogRow]:
         ctrl, z, info, obs = self.control(s, params, noise)
-        return self.finish(s, self.physics(s, z), ctrl, info, obs)
+        return self.finish(s, self.physics(s, z, model), ctrl, info, obs)
 
     def _truth(self, s: EpisodeState, d, info: ControlInfo) -> _Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
@@ -203,18 +205,22 @@ class Episode:
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err,
         )
 
-    def run(self, d0, episode, params: ControllerParams | None = None, noise: NoiseParams | None = None):
-        """Scan the whole episode; returns (final state, decimated log with n_logs rows)."""
+    def run(self, d0, episode, params: ControllerParams | None = None, noise: NoiseParams | None = None,
+            model=None, ctrl0: jax.Array | None = None):
+        """Scan the whole episode; returns (final state, decimated log with n_logs rows).
+
+        `model` (an mjx.Model, e.g. one episode's slice of a batched model) replaces the
+        scene's for the physics; `ctrl0` is then that model's initial servo targets."""
 
         def block(s, _):
             def inner(ss, _):
-                ss, row = self.step(ss, params, noise)
+                ss, row = self.step(ss, params, noise, model)
                 return ss, row
 
             s, rows = jax.lax.scan(inner, s, None, length=self.log_every)
             return s, jax.tree.map(lambda x: x[-1], rows)
 
-        s, log = jax.lax.scan(block, self.init(d0, episode, noise), None, length=self.n_logs)
+        s, log = jax.lax.scan(block, self.init(d0, episode, noise, ctrl0), None, length=self.n_logs)
         return s, log
 
     def run_batch_fn(self):

@@ -20,8 +20,12 @@ Sweep file (TOML):
     log = false
 
 Traced keys (controller.*, noise.*) are batched with vmap: all their points share one
-compile. Any other key (object, grasp, explore, gait, sim, ...) changes the compiled
-program or the model; points are grouped by those values, one compile per group.
+compile. Model keys (object.*: radius, mass, friction; grasp.*: start pose, grasp points)
+are batched too (sim.impl = "jax"): each distinct model is compiled by MuJoCo on the host,
+the mjx.Model leaves that differ are stacked (scene.ModelStack) and every episode gets its
+model's leaves and its own initial grasp under the same vmap. Any other key (explore, gait,
+sim, episode) changes the compiled program: points are grouped by those values, one compile
+per group. With sim.impl = "warp" model keys are grouped as well.
 
 Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) (common random numbers
 across points, so points differ by their parameters, not their noise draws); results do
@@ -48,6 +52,7 @@ import numpy as np
 from .config import ConfigError, config_from_dict, merge_overrides, read_toml
 
 TRACED_SECTIONS = ("controller", "noise")
+MODEL_SECTIONS = ("object", "grasp")
 SUCCESS = "meets_bounds"
 
 
@@ -176,8 +181,18 @@ def point_config(spec: SweepSpec, point: dict[str, Any]):
         raise ConfigError(f"sweep point {point}: {e}") from None
 
 
-def static_signature(point: dict[str, Any]) -> tuple:
-    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if k.split(".")[0] not in TRACED_SECTIONS))
+def _signature(point: dict[str, Any], keep) -> tuple:
+    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if keep(k.split(".")[0])))
+
+
+def static_signature(point: dict[str, Any], model_batched: bool = True) -> tuple:
+    """The values that need their own compile: all but traced (and, if batched, model) keys."""
+    batched = TRACED_SECTIONS + (MODEL_SECTIONS if model_batched else ())
+    return _signature(point, lambda section: section not in batched)
+
+
+def model_signature(point: dict[str, Any]) -> tuple:
+    return _signature(point, lambda section: section in MODEL_SECTIONS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -191,11 +206,13 @@ class Chunk:
         return f"g{self.group:03d}_c{self.index:05d}.parquet"
 
 
-def plan_chunks(spec: SweepSpec, pts: list[dict]) -> tuple[list[list[int]], list[Chunk]]:
-    """Deterministic chunking: points grouped by static signature, episodes in order."""
+def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None) -> tuple[list[list[int]], list[Chunk]]:
+    """Deterministic chunking: points grouped by static signature, episodes in order.
+    `cfgs` (the points' configs) tell which points run on warp (model keys not batched)."""
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(pts):
-        groups.setdefault(static_signature(p), []).append(i)
+        impl = cfgs[i].sim.impl if cfgs is not None else point_config(spec, p).sim.impl
+        groups.setdefault(static_signature(p, model_batched=impl == "jax"), []).append(i)
     group_points = list(groups.values())
     chunks = []
     for g, idx in enumerate(group_points):
@@ -304,15 +321,14 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     from tqdm import tqdm
 
     from . import __version__
-    from . import scene as scene_mod
-    from .episode import Episode, metrics
+    from .episode import metrics
     from .local_controller import ControllerParams
     from .sensors import NoiseParams
 
     pts = points(spec)
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
     manifest = prepare_dir(out, resume, spec)
-    group_points, chunks = plan_chunks(spec, pts)
+    group_points, chunks = plan_chunks(spec, pts, cfgs)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     now = datetime.datetime.now(datetime.UTC).isoformat()
     manifest = manifest or {
@@ -332,31 +348,23 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     bar = tqdm(total=sum(len(c.episodes) for c in chunks), initial=sum(len(c.episodes) for c in chunks
                if c.name in done), unit="ep", disable=not progress, desc=spec.name)
     compiled: dict[int, Any] = {}
+    manifest["compile_groups"] = len(group_points)
     n_dev = len(jax.devices())
     padded = -(-spec.chunk_size // n_dev) * n_dev  # every device gets the same number of episodes
     manifest["devices"] = n_dev
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in compiled:
-            cfg = cfgs[group_points[g][0]]
-            sc = scene_mod.make_scene(cfg)
-            ep = Episode(sc, cfg)
-
-            def run_one(d, e, params, noise, ep=ep):
-                return ep.run(d, e, params, noise)[0].acc
-
-            shard = episode_sharding(cfg.sim.impl)
-            fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
-            d0 = scene_mod.reset(sc, padded)
-            compiled[g] = (cfg, sc, fn, d0 if shard is None else jax.device_put(d0, shard))
-        cfg, sc, fn, d0 = compiled[g]
+            compiled[g] = _compile_group(cfgs, pts, group_points[g], padded)
+        cfg, fn, inputs = compiled[g]
         pairs = list(chunk.episodes)
         pad = padded - len(pairs)
         pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
         params = [ControllerParams.from_config(cfgs[p].controller) for p, _ in pairs_padded]
         noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
         stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
-        acc = fn(d0, jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise))
+        acc = fn(jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise),
+                 *inputs([p for p, _ in pairs_padded]))
         if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
             from jax.experimental import multihost_utils
 
@@ -383,6 +391,51 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     manifest["finished"] = datetime.datetime.now(datetime.UTC).isoformat()
     _write_json(out / "manifest.json", manifest)
     return out
+
+
+def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
+    """One jitted, vmapped, sharded episode function for a group of points, and a function
+    from a chunk's point ids to its per-episode inputs besides (episode, params, noise).
+
+    jax: every distinct model of the group (object/grasp values) is compiled by MuJoCo and
+    stacked; each episode builds its initial grasp from its own model. warp: one model."""
+    import jax
+
+    from . import scene as scene_mod
+    from .episode import Episode
+
+    cfg = cfgs[point_ids[0]]
+    shard = episode_sharding(cfg.sim.impl)
+    put = (lambda x: x) if shard is None else (lambda x: jax.device_put(x, shard))
+    if cfg.sim.impl != "jax":
+        sc = scene_mod.make_scene(cfg)
+        ep = Episode(sc, cfg)
+
+        def run_one(e, params, noise, d):
+            return ep.run(d, e, params, noise)[0].acc
+
+        d0 = put(scene_mod.reset(sc, padded))
+        fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+        return cfg, fn, lambda _points: (d0,)
+    rows: dict[tuple, int] = {}
+    scenes = []
+    for p in point_ids:
+        key = model_signature(pts[p])
+        if key not in rows:
+            rows[key] = len(scenes)
+            scenes.append(scene_mod.make_scene(cfgs[p]))
+    row_of = {p: rows[model_signature(pts[p])] for p in point_ids}
+    models = scene_mod.stack_models(scenes)
+    sc = scenes[0]
+    ep = Episode(sc, cfg)  # the controller and schedule do not depend on model keys
+
+    def run_one(e, params, noise, leaves, qpos0, ctrl0):
+        model = models.build(leaves)
+        d = scene_mod.initial_data(sc, model, qpos0, ctrl0)
+        return ep.run(d, e, params, noise, model=model, ctrl0=ctrl0)[0].acc
+
+    fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+    return cfg, fn, lambda points: put(models.select([row_of[p] for p in points]))
 
 
 def episode_sharding(impl: str):

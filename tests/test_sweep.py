@@ -207,6 +207,26 @@ def test_plot_writes_one_figure_per_axis(reference_run, tmp_path):
     assert [p.name for p in paths] == ["vs_controller_kp_pos.png"] and paths[0].stat().st_size > 20_000
 
 
+def test_model_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, reference_run):
+    """object.* axes are batched (stacked mjx.Model leaves, each episode its own grasp):
+    one compile group; the default-object point equals the plain sweep's kp_pos = 0.8 point
+    (same config, other code path) to the chunk tolerances; a different radius changes the
+    episodes (identical inputs in one vmap would give bit-identical lanes)."""
+    ref, _ = reference_run
+    grid = [{"key": "object.radius_m", "values": [0.025, 0.027]}, {"key": "object.friction", "values": [1.0, 0.6]}]
+    out = tmp_path / "store"
+    sweep.run_sweep(_spec(grid=grid, chunk_size=12), out, progress=False)
+    assert json.loads((out / "manifest.json").read_text())["compile_groups"] == 1
+    got = pd.read_parquet(out / "episodes.parquet")
+    default_object = got[got["point"] == 0].drop(columns=["object.radius_m", "object.friction"])
+    plain = ref[ref["controller.kp_pos"] == 0.8].drop(columns=["controller.kp_pos"])
+    _assert_equivalent(default_object.reset_index(drop=True), plain.drop(columns=["point"]).reset_index(drop=True)
+                       .assign(point=0))
+    metric = "force_error_rms_n"
+    lane = lambda p: got.loc[got["point"] == p, metric].to_numpy()  # noqa: E731
+    assert not np.array_equal(lane(0), lane(2))
+
+
 def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_run):
     """XLA_FLAGS=--xla_force_host_platform_device_count=2: the chunk's episode axis is split
     over a 2-device mesh. Same episodes and flags; values within the chunk-size tolerances
