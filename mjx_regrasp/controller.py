@@ -47,6 +47,19 @@ class ControlInfo(NamedTuple):
     explore: exploration.ExploreState
 
 
+class Params(NamedTuple):
+    """Every traced number of the controller (gains, Algorithm 1 and objective settings):
+    a sweep vmaps a batch of these under one compile."""
+
+    controller: ControllerParams
+    explore: exploration.ExploreParams
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> Params:
+        return cls(controller=ControllerParams.from_config(cfg.controller),
+                   explore=exploration.ExploreParams.from_config(cfg.explore))
+
+
 def _blend_plans(p3: ForcePlan, p4: ForcePlan, s) -> ForcePlan:
     d = (1.0 - s) * p3.direction + s * p4.direction
     d = d / jnp.maximum(jnp.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
@@ -61,8 +74,7 @@ class Controller:
         self.cfg = cfg
         self.kin = kin
         self.schedule = gait.schedule(cfg)
-        self.params = ControllerParams.from_config(cfg.controller)
-        self.mode_id = grasp_quality.OBJECTIVES.index(cfg.explore.objective)
+        self.params = Params.from_config(cfg)
 
     def init(self, z0: jax.Array, obs: Observation) -> ControllerCarry:
         ex = exploration.init(self.cfg.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
@@ -70,7 +82,7 @@ class Controller:
                                ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat)
 
     def quality(self, est, jac, next_active, params: ControllerParams | None = None):
-        p = self.params if params is None else params
+        p = self.params.controller if params is None else params
         phi_m = jax.vmap(lambda j: grasp_quality.manipulability(j, p.char_length_m))(jac)
         next_passive = jnp.arange(len(FINGERS)) != next_active
         phi_s = grasp_quality.stability(est.point_m, next_passive, p.char_length_m)
@@ -78,8 +90,9 @@ class Controller:
         return phi_m, phi_s, smin
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
-             params: ControllerParams | None = None) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
-        p = self.params if params is None else params
+             params: Params | None = None) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
+        params = self.params if params is None else params
+        p, xp = params.controller, params.explore
         cfg = self.cfg
         ph = gait.at(self.schedule, t)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs)
@@ -97,12 +110,13 @@ class Controller:
         jac = K.actuator_jacobians(self.kin, obs.joint_pos_rad, centres)
         phi_m, phi_s, smin = self.quality(est, jac, ph.next_active, p)
         a = jnp.maximum(ph.active, 0)
-        phi = grasp_quality.objective(phi_m[a], phi_s, self.mode_id, cfg.explore.stability_threshold,
-                                      cfg.explore.superposition_weight)
+        phi = grasp_quality.objective(phi_m[a], phi_s, xp.objective_id, xp.stability_threshold,
+                                      xp.superposition_weight)
         exploring = ph.phase == gait.EXPLORE
-        fresh = exploration.init(cfg.explore, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), phi, est.point_m[a])
+        fresh = exploration.init(cfg.explore, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), phi,
+                                 est.point_m[a], xp)
         ex0 = jax.tree.map(lambda f, o: jnp.where(exploring & (ph.tau == 0), f, o), fresh, c.explore)
-        ex1, velocity = exploration.step(cfg.explore, ex0, phi, est.point_m[a], est.normal[a])
+        ex1, velocity = exploration.step(cfg.explore, ex0, phi, est.point_m[a], est.normal[a], xp)
         ex = jax.tree.map(lambda n, o: jnp.where(exploring, n, o), ex1, c.explore)
         slide = jnp.where(exploring, velocity * cfg.sim.control_dt_s, 0.0)
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)

@@ -24,8 +24,7 @@ import numpy as np
 from . import gait
 from . import scene as scene_mod
 from .config import Config
-from .controller import ControlInfo, Controller, ControllerCarry
-from .local_controller import ControllerParams
+from .controller import ControlInfo, Controller, ControllerCarry, Params
 from .scene import Scene
 from .sensors import NoiseParams, Observation, observe, true_contacts
 from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
@@ -129,10 +128,11 @@ class Episode:
         return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs), acc=acc,
                             t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
 
-    def control(self, s: EpisodeState, params: ControllerParams | None = None, noise: NoiseParams | None = None):
+    def control(self, s: EpisodeState, params: Params | None = None, noise: NoiseParams | None = None):
         """Sensors and controller: (controller carry, servo targets, info, observation).
 
-        `params` and `noise` (arrays) override the config's gains and noise: sweeps vmap them."""
+        `params` (controller.Params) and `noise` (arrays) override the config's gains,
+        Algorithm 1 settings and noise: sweeps vmap them."""
         obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t), noise)
         t_ctrl = jnp.minimum(s.t, self.schedule.total - 1)
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
@@ -150,7 +150,7 @@ class Episode:
         row = self._log_row(s, obs, info, truth)
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
 
-    def step(self, s: EpisodeState, params: ControllerParams | None = None,
+    def step(self, s: EpisodeState, params: Params | None = None,
              noise: NoiseParams | None = None, model=None) -> tuple[EpisodeState, LogRow]:
         ctrl, z, info, obs = self.control(s, params, noise)
         return self.finish(s, self.physics(s, z, model), ctrl, info, obs)
@@ -205,7 +205,7 @@ class Episode:
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err,
         )
 
-    def run(self, d0, episode, params: ControllerParams | None = None, noise: NoiseParams | None = None,
+    def run(self, d0, episode, params: Params | None = None, noise: NoiseParams | None = None,
             model=None, ctrl0: jax.Array | None = None):
         """Scan the whole episode; returns (final state, decimated log with n_logs rows).
 

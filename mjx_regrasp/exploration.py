@@ -47,15 +47,43 @@ def sliding_average(decay: float) -> optax.GradientTransformation:
     return optax.GradientTransformation(init_fn, update_fn)
 
 
-def gradient_filter(cfg: ExplorationConfig) -> optax.GradientTransformation:
+class ExploreParams(NamedTuple):
+    """Numeric settings of Algorithm 1 and of the objective, as arrays (a sweep vmaps them).
+    Structure stays in ExplorationConfig: N_max (the schedule), estimator and filter."""
+
+    objective_id: jax.Array  # index into grasp_quality.OBJECTIVES
+    stability_threshold: jax.Array
+    superposition_weight: jax.Array
+    eta: jax.Array
+    max_speed_m_s: jax.Array
+    update_every: jax.Array
+    grad_init_std: jax.Array
+    grad_max: jax.Array
+    smoothing: jax.Array
+    epsilon: jax.Array
+
+    @classmethod
+    def from_config(cls, c: ExplorationConfig) -> ExploreParams:
+        from .grasp_quality import OBJECTIVES
+
+        values = {f: getattr(c, f) for f in cls._fields if f != "objective_id"}
+        return cls(objective_id=jnp.asarray(OBJECTIVES.index(c.objective)),
+                   **{k: jnp.asarray(v) for k, v in values.items()})
+
+
+STATIC_KEYS = ("max_cycles", "estimator", "filter")  # explore.* keys that change the program
+
+
+def gradient_filter(cfg: ExplorationConfig, p: ExploreParams | None = None) -> optax.GradientTransformation:
     """raw estimate -> smoothed gradient (units 1/m); eta is applied by the caller."""
-    clip = optax.clip_by_global_norm(cfg.grad_max)
+    p = ExploreParams.from_config(cfg) if p is None else p
+    clip = optax.clip_by_global_norm(p.grad_max)
     if cfg.filter == "paper":
-        return optax.chain(clip, sliding_average(cfg.smoothing))
+        return optax.chain(clip, sliding_average(p.smoothing))
     if cfg.filter == "momentum":
-        return optax.chain(clip, optax.trace(decay=cfg.smoothing, nesterov=True))
+        return optax.chain(clip, optax.trace(decay=p.smoothing, nesterov=True))
     # adam: normalised steps, scaled back to the clip norm so eta keeps its meaning
-    return optax.chain(clip, optax.scale_by_adam(b1=cfg.smoothing), optax.scale(cfg.grad_max))
+    return optax.chain(clip, optax.scale_by_adam(b1=p.smoothing), optax.scale(p.grad_max))
 
 
 def contact_frame(normal: jax.Array) -> jax.Array:
@@ -82,9 +110,10 @@ class ExploreState(NamedTuple):
     updates: jax.Array  # number of gradient re-estimates
 
 
-def init(cfg: ExplorationConfig, key: jax.Array, phi0, c0) -> ExploreState:
-    g0 = cfg.grad_init_std * jax.random.normal(key, (3,))
-    tx = gradient_filter(cfg)
+def init(cfg: ExplorationConfig, key: jax.Array, phi0, c0, p: ExploreParams | None = None) -> ExploreState:
+    p = ExploreParams.from_config(cfg) if p is None else p
+    g0 = p.grad_init_std * jax.random.normal(key, (3,))
+    tx = gradient_filter(cfg, p)
     opt_state = tx.init(g0)
     return ExploreState(
         i=jnp.asarray(0), g=g0, opt_state=opt_state, phi=jnp.asarray(phi0), c=jnp.asarray(c0),
@@ -103,12 +132,14 @@ def estimate_gradient(estimator_id, dphi, dc_c: jax.Array) -> jax.Array:
     return jnp.where(estimator_id == 0, per_axis, ls)
 
 
-def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal) -> tuple[ExploreState, jax.Array]:
+def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal,
+         p: ExploreParams | None = None) -> tuple[ExploreState, jax.Array]:
     """One control cycle; returns the new state and the commanded contact velocity (m/s)."""
-    tx = gradient_filter(cfg)
+    p = ExploreParams.from_config(cfg) if p is None else p
+    tx = gradient_filter(cfg, p)
     i = s.i + 1
     r_cr = contact_frame(normal)  # contact -> palm
-    do_update = (jnp.mod(i, cfg.update_every) == 0) & ~s.done
+    do_update = (jnp.mod(i, p.update_every) == 0) & ~s.done
     dc_c = P_TANGENT @ (r_cr.T @ (c_now - s.c))
     raw_c = estimate_gradient(ESTIMATORS.index(cfg.estimator), phi_now - s.phi, dc_c)
     raw_c = jnp.where(jnp.all(jnp.isfinite(raw_c)), raw_c, 0.0)
@@ -118,13 +149,13 @@ def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal) -> tup
     phi = jnp.where(do_update, phi_now, s.phi)
     c = jnp.where(do_update, c_now, s.c)
     g_tangent = r_cr @ (P_TANGENT @ (r_cr.T @ g))
-    stop = (jnp.linalg.norm(g_tangent) < cfg.epsilon) | (i > cfg.max_cycles)
+    stop = (jnp.linalg.norm(g_tangent) < p.epsilon) | (i > cfg.max_cycles)
     newly = stop & ~s.done
     converged_at = jnp.where(newly, jnp.minimum(i, cfg.max_cycles), s.converged_at)
     done = s.done | stop
-    velocity = jnp.where(done, 0.0, cfg.eta) * g_tangent
+    velocity = jnp.where(done, 0.0, p.eta) * g_tangent
     speed = jnp.linalg.norm(velocity)
-    velocity = velocity * jnp.minimum(1.0, cfg.max_speed_m_s / jnp.maximum(speed, 1e-12))
+    velocity = velocity * jnp.minimum(1.0, p.max_speed_m_s / jnp.maximum(speed, 1e-12))
     s = ExploreState(i=i, g=g, opt_state=opt_state, phi=phi, c=c, phi_start=s.phi_start, done=done,
                      converged_at=converged_at, updates=s.updates + do_update.astype(jnp.int32))
     return s, velocity

@@ -19,13 +19,14 @@ Sweep file (TOML):
     high = 0.3
     log = false
 
-Traced keys (controller.*, noise.*) are batched with vmap: all their points share one
-compile. Model keys (object.*: radius, mass, friction; grasp.*: start pose, grasp points)
-are batched too (sim.impl = "jax"): each distinct model is compiled by MuJoCo on the host,
-the mjx.Model leaves that differ are stacked (scene.ModelStack) and every episode gets its
-model's leaves and its own initial grasp under the same vmap. Any other key (explore, gait,
-sim, episode) changes the compiled program: points are grouped by those values, one compile
-per group. With sim.impl = "warp" model keys are grouped as well.
+Traced keys (controller.*, noise.*, and explore.* but N_max, estimator and filter) are
+batched with vmap: all their points share one compile. Model keys (object.*: radius, mass,
+friction; grasp.*: start pose, grasp points) are batched too when sim.impl = "jax": each
+distinct model is compiled by MuJoCo on the host, the mjx.Model leaves that differ are
+stacked (scene.ModelStack) and every episode gets its model's leaves and its own initial
+grasp under the same vmap. Any other key (gait, sim, episode; explore.max_cycles, estimator,
+filter) changes the compiled program: points are grouped by those values, one compile per
+group. With sim.impl = "warp" model keys are grouped as well.
 
 Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) (common random numbers
 across points, so points differ by their parameters, not their noise draws); results do
@@ -51,7 +52,8 @@ import numpy as np
 
 from .config import ConfigError, config_from_dict, merge_overrides, read_toml
 
-TRACED_SECTIONS = ("controller", "noise")
+TRACED_SECTIONS = ("controller", "noise", "explore")
+TRACED_EXCEPT = ("explore.max_cycles", "explore.estimator", "explore.filter")  # change the program
 MODEL_SECTIONS = ("object", "grasp")
 SUCCESS = "meets_bounds"
 
@@ -182,17 +184,20 @@ def point_config(spec: SweepSpec, point: dict[str, Any]):
 
 
 def _signature(point: dict[str, Any], keep) -> tuple:
-    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if keep(k.split(".")[0])))
+    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if keep(k)))
+
+
+def is_traced(key: str) -> bool:
+    return key.split(".")[0] in TRACED_SECTIONS and key not in TRACED_EXCEPT
 
 
 def static_signature(point: dict[str, Any], model_batched: bool = True) -> tuple:
     """The values that need their own compile: all but traced (and, if batched, model) keys."""
-    batched = TRACED_SECTIONS + (MODEL_SECTIONS if model_batched else ())
-    return _signature(point, lambda section: section not in batched)
+    return _signature(point, lambda k: not is_traced(k) and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
 
 
 def model_signature(point: dict[str, Any]) -> tuple:
-    return _signature(point, lambda section: section in MODEL_SECTIONS)
+    return _signature(point, lambda k: k.split(".")[0] in MODEL_SECTIONS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -321,8 +326,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     from tqdm import tqdm
 
     from . import __version__
+    from .controller import Params
     from .episode import metrics
-    from .local_controller import ControllerParams
     from .sensors import NoiseParams
 
     pts = points(spec)
@@ -360,7 +365,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         pairs = list(chunk.episodes)
         pad = padded - len(pairs)
         pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
-        params = [ControllerParams.from_config(cfgs[p].controller) for p, _ in pairs_padded]
+        params = [Params.from_config(cfgs[p]) for p, _ in pairs_padded]
         noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
         stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
         acc = fn(jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise),

@@ -60,7 +60,11 @@ def test_points_grid_and_random_are_deterministic():
     assert pts == sweep.points(spec)
     assert all(1e-5 <= p["explore.eta"] <= 1e-3 for p in pts)
     groups, chunks = sweep.plan_chunks(spec, pts)
-    assert len(groups) == len({p["explore.eta"] for p in pts})  # eta is static: one group per value
+    assert len(groups) == 1  # gains, noise and eta are traced: one compile
+    spec = sweep.parse_sweep({"grid": [{"key": "explore.max_cycles", "values": [20, 40]},
+                                       {"key": "object.mass_kg", "values": [0.03, 0.06]}]})
+    groups, _ = sweep.plan_chunks(spec, sweep.points(spec))
+    assert groups == [[0, 1], [2, 3]]  # N_max sets the schedule: one compile per value; mass is batched
 
 
 @pytest.mark.parametrize("data, fragment", [
@@ -207,24 +211,23 @@ def test_plot_writes_one_figure_per_axis(reference_run, tmp_path):
     assert [p.name for p in paths] == ["vs_controller_kp_pos.png"] and paths[0].stat().st_size > 20_000
 
 
-def test_model_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, reference_run):
-    """object.* axes are batched (stacked mjx.Model leaves, each episode its own grasp):
-    one compile group; the default-object point equals the plain sweep's kp_pos = 0.8 point
-    (same config, other code path) to the chunk tolerances; a different radius changes the
-    episodes (identical inputs in one vmap would give bit-identical lanes)."""
+def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, reference_run):
+    """object.* axes are batched (stacked mjx.Model leaves, each episode its own grasp) and
+    explore.eta is traced: one compile group. The default point equals the plain sweep's
+    kp_pos = 0.8 point (same config, other code path) to the chunk tolerances; another radius
+    or eta changes the episodes (identical inputs in one vmap would give identical lanes)."""
     ref, _ = reference_run
-    grid = [{"key": "object.radius_m", "values": [0.025, 0.027]}, {"key": "object.friction", "values": [1.0, 0.6]}]
+    grid = [{"key": "object.radius_m", "values": [0.025, 0.027]}, {"key": "explore.eta", "values": [5e-5, 1e-3]}]
     out = tmp_path / "store"
     sweep.run_sweep(_spec(grid=grid, chunk_size=12), out, progress=False)
     assert json.loads((out / "manifest.json").read_text())["compile_groups"] == 1
     got = pd.read_parquet(out / "episodes.parquet")
-    default_object = got[got["point"] == 0].drop(columns=["object.radius_m", "object.friction"])
-    plain = ref[ref["controller.kp_pos"] == 0.8].drop(columns=["controller.kp_pos"])
-    _assert_equivalent(default_object.reset_index(drop=True), plain.drop(columns=["point"]).reset_index(drop=True)
-                       .assign(point=0))
-    metric = "force_error_rms_n"
-    lane = lambda p: got.loc[got["point"] == p, metric].to_numpy()  # noqa: E731
-    assert not np.array_equal(lane(0), lane(2))
+    default = got[got["point"] == 0].drop(columns=["object.radius_m", "explore.eta"]).reset_index(drop=True)
+    plain = ref[ref["controller.kp_pos"] == 0.8].drop(columns=["controller.kp_pos"]).reset_index(drop=True)
+    _assert_equivalent(default, plain.assign(point=0))
+    lane = lambda p, c: got.loc[got["point"] == p, c].to_numpy()  # noqa: E731
+    assert not np.array_equal(lane(0, "force_error_rms_n"), lane(2, "force_error_rms_n"))  # radius 0.027
+    assert not np.array_equal(lane(0, "explore_phi_gain_0"), lane(1, "explore_phi_gain_0"))  # eta 1e-3
 
 
 def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_run):
