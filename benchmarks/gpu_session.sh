@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One GPU session's measurements, in one command (the device machine's warm window is short).
-# Needs the wheels from ../shared/tools/gpu-wheels.sh installed first (.gpu/small/install.sh).
+# Needs the wheels from ../shared/tools/gpu-wheels.sh installed first (.gpu/small/install.sh,
+# after the warp parts; without them: pip install --target /tmp/site .gpu/small/*.whl, no warp).
 # Usage on the GPU machine, from the repo root:  OUT=/some/dir bash benchmarks/gpu_session.sh
 # Writes throughput_{jax,warp}.json, their logs, the paper sweep's summary and manifest to $OUT.
 set -uo pipefail
@@ -11,8 +12,12 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 python3 -c "import jax, mujoco, mujoco.mjx; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" | tee -a "$OUT/gpu.txt"
 timeout "${T_JAX:-230}" python3 benchmarks/episode_throughput.py --impl jax --batch $BATCHES --mujoco \
   --out "$OUT/throughput_jax.json" 2>&1 | grep -v Warning | tee "$OUT/jax.log"
-timeout "${T_WARP:-200}" python3 benchmarks/episode_throughput.py --impl warp --batch $BATCHES \
-  --out "$OUT/throughput_warp.json" 2>&1 | grep -v Warning | tee "$OUT/warp.log"
+if python3 -c "import warp" 2>/dev/null; then
+  timeout "${T_WARP:-200}" python3 benchmarks/episode_throughput.py --impl warp --batch $BATCHES \
+    --out "$OUT/throughput_warp.json" 2>&1 | grep -v Warning | tee "$OUT/warp.log"
+else
+  echo "warp-lang not installed: warp not timed" | tee "$OUT/warp.log"
+fi
 if [ "${PAPER:-1}" = 1 ]; then
   timeout "${T_PAPER:-120}" python3 -m mjx_regrasp.cli sweep sweeps/paper.toml --out /tmp/paper --no-progress 2>&1 | tee "$OUT/paper.log"
   cp /tmp/paper/summary.csv "$OUT/paper_summary.csv" 2>/dev/null; cp /tmp/paper/manifest.json "$OUT/paper_manifest.json" 2>/dev/null
