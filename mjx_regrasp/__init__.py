@@ -6,10 +6,13 @@ Block diagram (one module per concept of the paper):
     kinematics  the hand's own model: fingertip FK, Jacobians, damped-least-squares IK
 """
 
+import ctypes.util as _ctypes_util
 import os as _os
 
 # Headless rendering by default (no display on CI or GPU machines); a user's choice wins.
-_os.environ.setdefault("MUJOCO_GL", "egl")
+# Only where libEGL exists: `import mujoco` itself fails with MUJOCO_GL=egl and no libEGL.
+if _ctypes_util.find_library("EGL"):
+    _os.environ.setdefault("MUJOCO_GL", "egl")
 
 from .config import FINGERS, Config, ConfigError, load_config  # noqa: E402
 from .kinematics import HandKinematics  # noqa: E402
