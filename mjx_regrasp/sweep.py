@@ -5,7 +5,7 @@ Sweep file (TOML):
     name = "gains"
     episodes_per_point = 64
     seed = 0
-    chunk_size = 256                # episodes per device call
+    chunk_size = 256                # episodes per device call, or "auto" (by device, see AUTO_CHUNK)
     [base]                          # any Config keys (sections as in the config)
     gait = { cycles = 1 }
     [[grid]]                        # cartesian product of all grid axes
@@ -81,7 +81,7 @@ class SweepSpec:
     samples: int
     episodes_per_point: int
     seed: int
-    chunk_size: int
+    chunk_size: int | str  # episodes per device call, or "auto"
 
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
@@ -97,6 +97,15 @@ def _int(d, key, lo, default=None):
     if v < lo:
         raise ConfigError(f"{key}: expected >= {lo}, got {v!r}")
     return v
+
+
+def _chunk_size(data) -> int | str:
+    v = data.get("chunk_size", 64)
+    if isinstance(v, str):
+        if v != "auto":
+            raise ConfigError(f'chunk_size: expected an integer >= 1 or "auto", got {v!r}')
+        return v
+    return _int(data, "chunk_size", 1, 64)
 
 
 def _check_key(key: str, where: str) -> None:
@@ -149,7 +158,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     return SweepSpec(
         name=str(data.get("name", "sweep")), base=base, grid=tuple(grid), random_axes=tuple(raxes),
         samples=samples, episodes_per_point=_int(data, "episodes_per_point", 1, 16),
-        seed=_int(data, "seed", 0, 0), chunk_size=_int(data, "chunk_size", 1, 64),
+        seed=_int(data, "seed", 0, 0),
+        chunk_size=_chunk_size(data),
     )
 
 
@@ -211,9 +221,29 @@ class Chunk:
         return f"g{self.group:03d}_c{self.index:05d}.parquet"
 
 
-def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None) -> tuple[list[list[int]], list[Chunk]]:
+# chunk_size = "auto": episodes per device and call. Measured on one H100 (benchmarks/results/
+# h100_20261214): 38 episodes/s at 1024, 105 at 4096; on the 2-core CPU larger batches gain little.
+AUTO_CHUNK = {"cpu": 64, "gpu": 4096, "cuda": 4096, "rocm": 4096, "tpu": 4096}
+
+
+def resolve_chunk_size(spec: SweepSpec, manifest: dict, backend: str, n_devices: int) -> int:
+    """The chunk size to plan with: the file's number; for "auto" the one a resumed store was
+    planned with (chunk files are named by it), else AUTO_CHUNK for this backend x devices."""
+    if spec.chunk_size != "auto":
+        return int(spec.chunk_size)
+    if manifest.get("chunk_size_resolved"):
+        return int(manifest["chunk_size_resolved"])
+    return AUTO_CHUNK.get(backend, AUTO_CHUNK["cpu"]) * n_devices
+
+
+def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None,
+                chunk_size: int | None = None) -> tuple[list[list[int]], list[Chunk]]:
     """Deterministic chunking: points grouped by static signature, episodes in order.
-    `cfgs` (the points' configs) tell which points run on warp (model keys not batched)."""
+    `cfgs` (the points' configs) tell which points run on warp (model keys not batched);
+    `chunk_size` overrides the spec's (needed when it is "auto")."""
+    size = chunk_size if chunk_size is not None else spec.chunk_size
+    if not isinstance(size, int):
+        raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(pts):
         impl = cfgs[i].sim.impl if cfgs is not None else point_config(spec, p).sim.impl
@@ -222,8 +252,8 @@ def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None) -> tuple[list[list[
     chunks = []
     for g, idx in enumerate(group_points):
         pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point)]
-        for c in range(0, len(pairs), spec.chunk_size):
-            chunks.append(Chunk(g, c // spec.chunk_size, tuple(pairs[c : c + spec.chunk_size])))
+        for c in range(0, len(pairs), size):
+            chunks.append(Chunk(g, c // size, tuple(pairs[c : c + size])))
     return group_points, chunks
 
 
@@ -333,14 +363,15 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     pts = points(spec)
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
     manifest = prepare_dir(out, resume, spec)
-    group_points, chunks = plan_chunks(spec, pts, cfgs)
+    chunk_size = resolve_chunk_size(spec, manifest, jax.default_backend(), len(jax.devices()))
+    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     now = datetime.datetime.now(datetime.UTC).isoformat()
     manifest = manifest or {
         "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, "package_version": __version__,
         "git_commit": _git_commit(), "jax": jax.__version__, "mujoco": mujoco.__version__,
         "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(), "started": now,
-        "chunks_total": len(chunks), "chunks_done": [],
+        "chunks_total": len(chunks), "chunks_done": [], "chunk_size_resolved": chunk_size,
     }
     manifest.setdefault("resumed", [])
     if resume:
@@ -355,7 +386,10 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     compiled: dict[int, Any] = {}
     manifest["compile_groups"] = len(group_points)
     n_dev = len(jax.devices())
-    padded = -(-spec.chunk_size // n_dev) * n_dev  # every device gets the same number of episodes
+    # one shape for every chunk (one compile), no larger than the longest chunk needs, and
+    # the same number of episodes on every device
+    longest = max((len(c.episodes) for c in chunks), default=1)
+    padded = -(-longest // n_dev) * n_dev
     manifest["devices"] = n_dev
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group

@@ -67,11 +67,24 @@ def test_points_grid_and_random_are_deterministic():
     assert groups == [[0, 1], [2, 3]]  # N_max sets the schedule: one compile per value; mass is batched
 
 
+def test_auto_chunk_size_follows_the_device_and_a_resumed_store_keeps_its_plan():
+    auto = _spec(chunk_size="auto")
+    assert sweep.resolve_chunk_size(auto, {}, "gpu", 2) == 2 * sweep.AUTO_CHUNK["gpu"]
+    assert sweep.resolve_chunk_size(auto, {}, "cpu", 1) == sweep.AUTO_CHUNK["cpu"]
+    assert sweep.resolve_chunk_size(auto, {"chunk_size_resolved": 3}, "gpu", 1) == 3  # chunk files named by 3
+    assert sweep.resolve_chunk_size(_spec(chunk_size=5), {"chunk_size_resolved": 3}, "gpu", 1) == 5
+    with pytest.raises(ConfigError, match="resolved first"):
+        sweep.plan_chunks(auto, sweep.points(auto))
+    _, chunks = sweep.plan_chunks(auto, sweep.points(auto), chunk_size=4)
+    assert [len(c.episodes) for c in chunks] == [4, 2]  # 2 points x 3 episodes, one group
+
+
 @pytest.mark.parametrize("data, fragment", [
     ({"grid": [{"key": "controller.kp_pos", "values": []}]}, "values must be a non-empty list"),
     ({"grid": [{"key": "controller.kpos", "values": [1.0]}]}, "unknown key controller.kpos"),
     ({"grid": [{"key": "kp_pos", "values": [1.0]}]}, "must be section.field"),
     ({"chunk_size": 0}, "chunk_size: expected >= 1"),
+    ({"chunk_size": "big"}, 'chunk_size: expected an integer >= 1 or "auto"'),
     ({"episodes_per_point": 0}, "episodes_per_point: expected >= 1"),
     ({"episodes": 3}, "unknown sweep key episodes"),
     ({"random": {"samples": 2, "axes": [{"key": "noise.force_std_n", "low": 0.3, "high": 0.1}]}}, "low < high"),
