@@ -49,7 +49,8 @@ def sliding_average(decay: float) -> optax.GradientTransformation:
 
 class ExploreParams(NamedTuple):
     """Numeric settings of Algorithm 1 and of the objective, as arrays (a sweep vmaps them).
-    Structure stays in ExplorationConfig: N_max (the schedule), estimator and filter."""
+    Structure stays in ExplorationConfig: N_max (the schedule), estimator and filter
+    (sweep.TRACED_EXCEPT lists those keys as the ones that need their own compile)."""
 
     objective_id: jax.Array  # index into grasp_quality.OBJECTIVES
     stability_threshold: jax.Array
@@ -69,9 +70,6 @@ class ExploreParams(NamedTuple):
         values = {f: getattr(c, f) for f in cls._fields if f != "objective_id"}
         return cls(objective_id=jnp.asarray(OBJECTIVES.index(c.objective)),
                    **{k: jnp.asarray(v) for k, v in values.items()})
-
-
-STATIC_KEYS = ("max_cycles", "estimator", "filter")  # explore.* keys that change the program
 
 
 def gradient_filter(cfg: ExplorationConfig, p: ExploreParams | None = None) -> optax.GradientTransformation:
