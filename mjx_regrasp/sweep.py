@@ -391,6 +391,10 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     longest = max((len(c.episodes) for c in chunks), default=1)
     padded = -(-longest // n_dev) * n_dev
     manifest["devices"] = n_dev
+    # traced parameters once per point (leading axis: points); each chunk gathers its rows
+    stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
+    point_params = stack([Params.from_config(c) for c in cfgs])
+    point_noise = stack([NoiseParams.from_config(c.noise) for c in cfgs])
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in compiled:
@@ -399,10 +403,9 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         pairs = list(chunk.episodes)
         pad = padded - len(pairs)
         pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
-        params = [Params.from_config(cfgs[p]) for p, _ in pairs_padded]
-        noise = [NoiseParams.from_config(cfgs[p].noise) for p, _ in pairs_padded]
-        stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
-        acc = fn(jnp.asarray([e for _, e in pairs_padded]), stack(params), stack(noise),
+        rows = jnp.asarray([p for p, _ in pairs_padded])
+        take = lambda tree, rows=rows: jax.tree.map(lambda a: a[rows], tree)  # noqa: E731
+        acc = fn(jnp.asarray([e for _, e in pairs_padded]), take(point_params), take(point_noise),
                  *inputs([p for p, _ in pairs_padded]))
         if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
             from jax.experimental import multihost_utils
