@@ -28,9 +28,10 @@ grasp under the same vmap. Any other key (gait, sim, episode; explore.max_cycles
 filter) changes the compiled program: points are grouped by those values, one compile per
 group. With sim.impl = "warp" model keys are grouped as well.
 
-Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) (common random numbers
-across points, so points differ by their parameters, not their noise draws); results do
-not depend on chunk or batch size beyond float32 rounding.
+Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) with the file's `seed`
+(it becomes every point's episode.seed, so episode.seed may not be set in base or an axis):
+common random numbers across points, so points differ by their parameters, not their noise
+draws; results do not depend on chunk or batch size beyond float32 rounding.
 
 Store (DIR): chunks/*.parquet (one per finished chunk, written atomically), manifest.json,
 and when all chunks are done episodes.parquet, summary.parquet and summary.csv.
@@ -56,6 +57,7 @@ TRACED_SECTIONS = ("controller", "noise", "explore")
 TRACED_EXCEPT = ("explore.max_cycles", "explore.estimator", "explore.filter")  # change the program
 MODEL_SECTIONS = ("object", "grasp")
 SUCCESS = "meets_bounds"
+SEED_KEY = "episode.seed"  # set from the sweep file's `seed` for every point
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,6 +121,12 @@ def _check_key(key: str, where: str) -> None:
             raise ConfigError(f"{where}: {e}") from None
 
 
+def _check_not_seed(key: str, where: str) -> None:
+    if key == SEED_KEY:
+        raise ConfigError(f"{where}: {SEED_KEY} cannot be an axis; episodes_per_point gives the replicates, "
+                          "the top-level `seed` seeds them")
+
+
 def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     allowed = {"name", "base", "grid", "random", "episodes_per_point", "seed", "chunk_size"}
     unknown = sorted(set(data) - allowed)
@@ -128,6 +136,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     if not isinstance(base, dict):
         raise ConfigError("base: expected a table of config keys")
     config_from_dict(base)  # validate the base config
+    if "seed" in base.get("episode", {}):
+        raise ConfigError("base.episode.seed: set the sweep's top-level `seed` instead (it seeds every episode)")
     grid = []
     for i, ax in enumerate(data.get("grid", [])):
         if not isinstance(ax, dict) or set(ax) - {"key", "values"} or "key" not in ax:
@@ -137,6 +147,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         if not isinstance(vals, list) or not vals:
             raise ConfigError(f"grid[{i}] ({ax['key']}): values must be a non-empty list")
         grid.append(GridAxis(ax["key"], tuple(vals)))
+        _check_not_seed(ax["key"], f"grid[{i}]")
     rnd = data.get("random", {})
     if not isinstance(rnd, dict):
         raise ConfigError("random: expected a table")
@@ -150,6 +161,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
             raise ConfigError(f"random.axes[{i}] ({ax['key']}): expected numbers low < high, got {lo!r}, {hi!r}")
         if ax.get("log", False) and lo <= 0:
             raise ConfigError(f"random.axes[{i}] ({ax['key']}): log sampling needs low > 0")
+        _check_not_seed(ax["key"], f"random.axes[{i}]")
         raxes.append(RandomAxis(ax["key"], float(lo), float(hi), bool(ax.get("log", False))))
     samples = _int(rnd, "samples", 1, 1) if raxes else 0
     keys = [a.key for a in grid] + [a.key for a in raxes]
@@ -186,7 +198,7 @@ def points(spec: SweepSpec) -> list[dict[str, Any]]:
 
 
 def point_config(spec: SweepSpec, point: dict[str, Any]):
-    overrides = [f"{k}={json.dumps(v)}" for k, v in point.items()]
+    overrides = [f"{SEED_KEY}={spec.seed}"] + [f"{k}={json.dumps(v)}" for k, v in point.items()]
     try:
         return config_from_dict(merge_overrides(spec.base, overrides))
     except ConfigError as e:
@@ -347,8 +359,15 @@ def prepare_dir(out: Path, resume: bool, spec: SweepSpec) -> dict:
 
 
 def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
-              after_chunk=None) -> Path:
-    """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook."""
+              after_chunk=None, programs: dict | None = None) -> Path:
+    """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook.
+
+    `programs`: a dict the caller keeps between calls in one process (a notebook, a test
+    module). A group whose program is the same as an earlier one (same non-traced config,
+    same model variants, same chunk shape and devices: `program_key`) reuses that compiled
+    episode function instead of tracing and compiling it again. JAX's persistent cache
+    cannot do this within a process: a second lowering names its private functions
+    differently, so it gets another cache key."""
     import jax
     import jax.numpy as jnp
     import mujoco
@@ -398,15 +417,22 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in compiled:
-            compiled[g] = _compile_group(cfgs, pts, group_points[g], padded)
-        cfg, fn, inputs = compiled[g]
+            key = program_key(cfgs, pts, group_points[g], padded, n_dev)
+            prog = None if programs is None else programs.get(key)
+            if prog is None:
+                prog = _compile_group(cfgs, pts, group_points[g], padded)
+                if programs is not None:
+                    programs[key] = prog
+            compiled[g] = prog
+        fn, inputs = compiled[g]
+        cfg = cfgs[group_points[g][0]]
         pairs = list(chunk.episodes)
         pad = padded - len(pairs)
         pairs_padded = pairs + [pairs[-1]] * pad  # constant shapes: one compile per group
         rows = jnp.asarray([p for p, _ in pairs_padded])
         take = lambda tree, rows=rows: jax.tree.map(lambda a: a[rows], tree)  # noqa: E731
         acc = fn(jnp.asarray([e for _, e in pairs_padded]), take(point_params), take(point_noise),
-                 *inputs([p for p, _ in pairs_padded]))
+                 *inputs([model_signature(pts[p]) for p, _ in pairs_padded]))
         if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
             from jax.experimental import multihost_utils
 
@@ -435,9 +461,28 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     return out
 
 
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def program_key(cfgs, pts, point_ids: list[int], padded: int, n_devices: int) -> str:
+    """What a group's compiled program depends on: every non-traced config value (the
+    group shares them), its model variants in order, the chunk shape and the device count."""
+    from .config import to_dict
+
+    static = {k: v for k, v in _flatten(to_dict(cfgs[point_ids[0]])).items() if not is_traced(k)}
+    variants = list(dict.fromkeys(json.dumps(model_signature(pts[p])) for p in point_ids))
+    return json.dumps({"static": static, "variants": variants, "padded": padded, "devices": n_devices},
+                      sort_keys=True)
+
+
 def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
     """One jitted, vmapped, sharded episode function for a group of points, and a function
-    from a chunk's point ids to its per-episode inputs besides (episode, params, noise).
+    from a chunk's model signatures (one per episode) to its per-episode inputs besides
+    (episode, params, noise).
 
     jax: every distinct model of the group (object/grasp values) is compiled by MuJoCo and
     stacked; each episode builds its initial grasp from its own model. warp: one model."""
@@ -458,7 +503,7 @@ def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
 
         d0 = put(scene_mod.reset(sc, padded))
         fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
-        return cfg, fn, lambda _points: (d0,)
+        return fn, lambda _signatures: (d0,)
     rows: dict[tuple, int] = {}
     scenes = []
     for p in point_ids:
@@ -466,7 +511,6 @@ def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
         if key not in rows:
             rows[key] = len(scenes)
             scenes.append(scene_mod.make_scene(cfgs[p]))
-    row_of = {p: rows[model_signature(pts[p])] for p in point_ids}
     models = scene_mod.stack_models(scenes)
     sc = scenes[0]
     ep = Episode(sc, cfg)  # the controller and schedule do not depend on model keys
@@ -477,7 +521,7 @@ def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
         return ep.run(d, e, params, noise, model=model, ctrl0=ctrl0)[0].acc
 
     fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
-    return cfg, fn, lambda points: put(models.select([row_of[p] for p in points]))
+    return fn, lambda signatures: put(models.select([rows[k] for k in signatures]))
 
 
 def episode_sharding(impl: str):

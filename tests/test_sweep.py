@@ -134,9 +134,15 @@ def test_summary_counts_drops_and_excludes_them_from_means():
 
 
 @pytest.fixture(scope="module")
-def reference_run(tmp_path_factory):
+def programs():
+    """Compiled episode programs shared by this module's sweeps (run_sweep's `programs`)."""
+    return {}
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory, programs):
     out = tmp_path_factory.mktemp("ref") / "store"
-    sweep.run_sweep(_spec(), out, progress=False)
+    sweep.run_sweep(_spec(), out, progress=False, programs=programs)
     return pd.read_parquet(out / "episodes.parquet"), out
 
 
@@ -160,7 +166,7 @@ def test_existing_store_is_refused_without_resume(reference_run):
         sweep.run_sweep(_spec(seed=2), out, resume=True, progress=False)
 
 
-def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, reference_run):
+def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, reference_run, programs):
     ref, _ = reference_run
     out = tmp_path / "store"
 
@@ -169,12 +175,45 @@ def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, r
             raise KeyboardInterrupt("simulated crash after the first chunk")
 
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(_spec(), out, progress=False, after_chunk=crash)
+        sweep.run_sweep(_spec(), out, progress=False, after_chunk=crash, programs=programs)
     assert len(list((out / "chunks").glob("*.parquet"))) == 1 and not (out / "episodes.parquet").exists()
     # a crash in the middle of writing the next chunk leaves a temporary file behind
     (out / "chunks" / "g000_c00001.parquet.tmp").write_bytes(b"partial")
-    sweep.run_sweep(_spec(), out, resume=True, progress=False)
+    n_programs = len(programs)
+    sweep.run_sweep(_spec(), out, resume=True, progress=False, programs=programs)
+    assert len(programs) == n_programs, "the resumed run compiled its program again"
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
+
+
+def test_program_key_changes_with_the_program_only():
+    """Reused programs must be the same program: traced values and the seed of random axes
+    do not change the key; a static key, a model variant, the chunk shape or devices do."""
+
+    def key(padded=2, n_dev=1, **kw):
+        spec = _spec(**kw)
+        pts = sweep.points(spec)
+        cfgs = [sweep.point_config(spec, p) for p in pts]
+        return sweep.program_key(cfgs, pts, list(range(len(pts))), padded, n_dev)
+
+    ref = key()
+    assert key(grid=[{"key": "controller.kp_pos", "values": [0.3, 0.9]}]) == ref  # traced
+    assert key(grid=[{"key": "noise.force_std_n", "values": [0.0, 0.2]}]) == ref  # traced
+    assert key(base=TINY_BASE | {"gait": TINY_BASE["gait"] | {"move_cycles": 21}}) != ref
+    assert key(base=TINY_BASE | {"explore": {"max_cycles": 21}}) != ref  # explore, but static
+    assert key(grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}]) != ref  # model variants
+    assert key(grid=[{"key": "object.mass_kg", "values": [0.05, 0.04]}]) != key(
+        grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}])  # their order (stack rows)
+    assert key(seed=3) != ref  # episode keys are folded from the seed inside the program
+    assert key(padded=4) != ref and key(n_dev=2) != ref
+
+
+def test_the_sweep_seed_seeds_every_episode_and_is_set_only_there():
+    spec = _spec(seed=7)
+    assert all(sweep.point_config(spec, p).episode.seed == 7 for p in sweep.points(spec))
+    with pytest.raises(ConfigError, match="base.episode.seed"):
+        _spec(base=TINY_BASE | {"episode": {"seed": 3}})
+    with pytest.raises(ConfigError, match=r"grid\[0\]: episode.seed cannot be an axis"):
+        _spec(grid=[{"key": "episode.seed", "values": [0, 1]}])
 
 
 def test_results_do_not_depend_on_chunk_size(tmp_path, reference_run):
@@ -201,7 +240,10 @@ def test_sigkill_then_resume(tmp_path, reference_run):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (out / "episodes.parquet").exists(), "the run finished before it could be killed"
-    assert main(["sweep", str(f), "--out", str(out), "--resume", "--no-progress"]) == 0
+    # resumed in a fresh process too: its first lowering of the program is the one the
+    # persistent compile cache already holds (a second lowering in this process would not be)
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
 
 
