@@ -2,11 +2,15 @@
 actuators are to their limits, over several gait cycles, with C MuJoCo (sequential, ~15 s).
 
     python scripts/gait_drift.py [--set gait.cycles=6] [--set gait.rotation_step_rad=0] ...
+    python scripts/gait_drift.py --gravity 0 --set gait.rotation_step_rad=0   # no weight at all
+    python scripts/gait_drift.py --impratio 50 --set sim.solver_iterations=50  # stiffer friction
 
 Angles are measured about the object centre in the palm frame: `plane` is the angle in the
 grasp plane (palm x-z, about the rotation axis, palm y), `elev` the angle out of it (palm y is
 up: gravity is -y). `margin` is each actuator's target in [0, 1] of its range. This is the
 evidence behind issue 3's note on multi-cycle drift (contacts creep even at zero rotation).
+`--gravity`, `--impratio` and `--noslip` change the C MuJoCo model of this diagnostic only
+(the physics questions behind that note: is it the weight, is it MuJoCo's soft friction?).
 """
 
 from __future__ import annotations
@@ -29,12 +33,22 @@ from mjx_regrasp.sensors import true_contacts
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--gravity", type=float, help="gravity magnitude, m/s^2 (the scene: 9.81)")
+    ap.add_argument("--impratio", type=float, help="friction-to-normal impedance ratio (the scene: 10)")
+    ap.add_argument("--noslip", type=int, help="C MuJoCo noslip iterations (MJX-JAX has none)")
     a = ap.parse_args(argv)
     enable_compilation_cache()
     cfg = load_config(overrides=["gait.cycles=6", *a.set])
     sc = scene_mod.make_scene(cfg)
     ep = episode_mod.Episode(sc)
-    sch, m, md = ep.schedule, sc.mj_model, scene_mod.mj_reset(sc)
+    m = sc.mj_model
+    if a.gravity is not None:
+        m.opt.gravity[:] = [0.0, 0.0, -a.gravity]
+    if a.impratio is not None:
+        m.opt.impratio = a.impratio
+    if a.noslip is not None:
+        m.opt.noslip_iterations = a.noslip
+    sch, md = ep.schedule, scene_mod.mj_reset(sc)
     s = jax.jit(ep.init)(MjView.of(md), jnp.asarray(0))
     control, finish = jax.jit(ep.control), jax.jit(ep.finish)
     lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
