@@ -27,7 +27,7 @@ from .spatial import quat_from_rotvec, quat_mul
 class ControllerCarry(NamedTuple):
     local: local_controller.ControllerState
     explore: exploration.ExploreState
-    ref_pos_m: jax.Array  # (3,) object pose at the first cycle: "rotate in place"
+    ref_pos_m: jax.Array  # (3,) tracked object pose at release: "rotate in place"
     ref_quat: jax.Array  # (4,)
 
 
@@ -101,9 +101,17 @@ class Controller:
         p4 = plan(est.point_m, est.normal, jnp.ones(len(FINGERS), bool), p.grip_force_n, p.touch_force_n)
         p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
         fplan = _blend_plans(p3, p4, ph.blend)
-        target_quat = quat_mul(c.ref_quat, quat_from_rotvec(jnp.array([1.0, 0.0, 0.0]) * ph.rotation_rad))
-        dp = local_controller.eq1_displacements(est.point_m, obs.object_pos_m, obs.object_quat,
-                                                c.ref_pos_m, target_quat)
+        # while the fixture holds the object there is no pose to control: the reference
+        # ("rotate in place") is the tracked pose at release, and eq. 1 is off. Otherwise the
+        # offset between the first (noisy) reading and each later one would be integrated into
+        # the servo targets against a welded object, cycle after cycle (measured: 0.6 mm of
+        # tracking noise then dropped the sphere in the first visit)
+        fixed = ph.phase == gait.FIXED
+        ref_pos = jnp.where(fixed, obs.object_pos_m, c.ref_pos_m)
+        ref_quat = jnp.where(fixed, obs.object_quat, c.ref_quat)
+        target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array([1.0, 0.0, 0.0]) * ph.rotation_rad))
+        dp = local_controller.eq1_displacements(est.point_m, obs.object_pos_m, obs.object_quat, ref_pos, target_quat)
+        dp = jnp.where(fixed, 0.0, dp)
         # manipulability of each fingertip (sphere centre): a function of the measured joint
         # angles alone, so the 3 mm tactile noise does not enter the finite differences
         centres = K.tip_centres(self.kin, obs.joint_pos_rad)
@@ -122,8 +130,8 @@ class Controller:
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
         dp = jnp.where((is_active & exploring)[:, None], 0.0, dp)  # the slider leaves the object
         local = local_controller.command(self.kin, p, local, obs, est, fplan, dp, dx_extra)
-        carry = c._replace(local=local, explore=ex)
+        carry = c._replace(local=local, explore=ex, ref_pos_m=ref_pos, ref_quat=ref_quat)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
-                           contact_m=est.point_m, target_pos_m=c.ref_pos_m, target_quat=target_quat,
+                           contact_m=est.point_m, target_pos_m=ref_pos, target_quat=target_quat,
                            phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi, explore=ex)
         return carry, local.z, info
