@@ -247,7 +247,7 @@ def test_sigkill_then_resume(tmp_path, reference_run):
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
 
 
-@pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper"])
+@pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper", "tracking"])
 def test_shipped_sweep_files_parse_and_validate(name):
     from pathlib import Path
 
