@@ -74,8 +74,11 @@ def metrics_document(cfg: Config, m: dict, wall_s: float, extra_episode: dict | 
             row[k] = v[i] if not isinstance(v[i], np.generic) else v[i].item()
         eps.append(row)
     mean, counts = summarize(m)
+    from .sweep import git_commit
+
     return {"episodes": eps, "mean": mean, "counts": counts, "config": to_dict(cfg), "wall_s": wall_s,
-            "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend()}
+            "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
+            "git_commit": git_commit()}
 
 
 def write_json(path: Path, doc: dict) -> None:

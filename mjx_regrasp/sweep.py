@@ -323,10 +323,17 @@ def summarize(episodes, axis_keys: list[str]):
 # ----------------------------------------------------------------- runner
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
+    """HEAD of the checkout this package runs from, "+dirty" if it has uncommitted changes;
+    None outside a git checkout (an installed wheel)."""
+    here = Path(__file__).resolve().parent
+
+    def git(*args):
+        return subprocess.run(["git", *args], capture_output=True, text=True, check=True, cwd=here).stdout.strip()
+
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).resolve().parent).stdout.strip()
+        head = git("rev-parse", "HEAD")
+        return head + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
     except Exception:
         return None
 
@@ -388,7 +395,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     now = datetime.datetime.now(datetime.UTC).isoformat()
     manifest = manifest or {
         "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, "package_version": __version__,
-        "git_commit": _git_commit(), "jax": jax.__version__, "mujoco": mujoco.__version__,
+        "git_commit": git_commit(), "jax": jax.__version__, "mujoco": mujoco.__version__,
         "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(), "started": now,
         "chunks_total": len(chunks), "chunks_done": [], "chunk_size_resolved": chunk_size,
     }
