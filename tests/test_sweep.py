@@ -207,6 +207,26 @@ def test_program_key_changes_with_the_program_only():
     assert key(padded=4) != ref and key(n_dev=2) != ref
 
 
+def test_every_traced_config_field_reaches_the_program_as_an_array():
+    """Points of one group (and programs reused by program_key) share a compiled program, so
+    every field of a traced section must be an input of it, not a constant baked into it."""
+    import dataclasses
+
+    from mjx_regrasp.config import ControllerConfig, ExplorationConfig, NoiseConfig
+    from mjx_regrasp.controller import ControllerParams
+    from mjx_regrasp.exploration import ExploreParams
+    from mjx_regrasp.sensors import NoiseParams
+
+    arrays = {"controller": set(ControllerParams._fields), "noise": set(NoiseParams._fields),
+              "explore": set(ExploreParams._fields) | {"objective"}}  # objective -> objective_id
+    for section, cls in (("controller", ControllerConfig), ("noise", NoiseConfig), ("explore", ExplorationConfig)):
+        for f in dataclasses.fields(cls):
+            key = f"{section}.{f.name}"
+            if f.name.startswith("_") or not sweep.is_traced(key):
+                continue
+            assert f.name in arrays[section], f"{key} is treated as traced but is not in the params arrays"
+
+
 def test_the_sweep_seed_seeds_every_episode_and_is_set_only_there():
     spec = _spec(seed=7)
     assert all(sweep.point_config(spec, p).episode.seed == 7 for p in sweep.points(spec))
