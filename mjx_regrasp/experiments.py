@@ -34,15 +34,32 @@ def with_overrides(cfg: Config, **sections) -> Config:
     return config_from_dict(d)
 
 
-def run_batch(cfg: Config, batch: int | None = None, scene=None, episodes=None):
+def run_batch(cfg: Config, batch: int | None = None, scene=None, episodes=None, programs: dict | None = None):
     """Run `batch` episodes (indices 0..batch-1, or the given `episodes`) in MJX;
     returns (metrics, log, wall_s). metrics: name -> (B,); log: field -> (B, T, ...).
+
+    Gains, Algorithm 1 settings and noise enter the compiled program as arrays. `programs`: a
+    dict kept between calls (a notebook session): a call that differs from an earlier one only
+    in those traced values (controller.*, noise.*, explore.* but N_max, estimator, filter)
+    and has the same batch size reuses its compiled program instead of compiling again.
     """
+    from .controller import Params
+    from .sensors import NoiseParams
+    from .sweep import batch_program_key
+
     idx = jnp.arange(cfg.episode.batch if batch is None else batch) if episodes is None else jnp.asarray(episodes)
-    sc = scene_mod.make_scene(cfg) if scene is None else scene
-    ep = Episode(sc, cfg)
+    key = batch_program_key(cfg, int(idx.size))
+    entry = None if programs is None else programs.get(key)
+    if entry is None:
+        sc = scene_mod.make_scene(cfg) if scene is None else scene
+        ep = Episode(sc, cfg)
+        fn = jax.jit(jax.vmap(lambda d, e, p, n: ep.run(d, e, p, n), in_axes=(0, 0, None, None)))
+        entry = (fn, scene_mod.reset(sc, int(idx.size)))
+        if programs is not None:
+            programs[key] = entry
+    fn, d0 = entry
     t0 = time.perf_counter()
-    final, log = ep.run_batch_fn()(scene_mod.reset(sc, int(idx.size)), idx)
+    final, log = fn(d0, idx, Params.from_config(cfg), NoiseParams.from_config(cfg.noise))
     final = jax.block_until_ready(final)
     wall = time.perf_counter() - t0
     return metrics(final, cfg), {k: np.asarray(v) for k, v in log._asdict().items()}, wall
@@ -262,12 +279,10 @@ def reproduce(name: str, cfg: Config, out: Path) -> dict:
                                               "fig5_within_bounds": within})
         doc["fig5_fraction_within_bounds"] = float(within.mean())
     elif name == "fig6":
-        logs, docs = {}, []
-        sc = None
-        for objective in ("manipulability", "superposition"):
+        logs, docs, programs = {}, [], {}
+        for objective in ("manipulability", "superposition"):  # traced: one compile for both
             c = with_overrides(cfg, explore={"objective": objective})
-            sc = scene_mod.make_scene(c) if sc is None else sc  # same physics, same initial grasp
-            m, log, wall = run_batch(c, scene=sc)
+            m, log, wall = run_batch(c, programs=programs)
             logs[objective] = log
             docs.append((c, m, wall, objective))
         fig6(logs, cfg, out / "fig6.png")

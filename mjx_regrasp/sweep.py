@@ -486,6 +486,14 @@ def program_key(cfgs, pts, point_ids: list[int], padded: int, n_devices: int) ->
                       sort_keys=True)
 
 
+def batch_program_key(cfg, batch: int) -> str:
+    """`experiments.run_batch`'s program: every non-traced config value and the batch size."""
+    from .config import to_dict
+
+    static = {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
+    return json.dumps({"static": static, "batch": batch}, sort_keys=True)
+
+
 def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
     """One jitted, vmapped, sharded episode function for a group of points, and a function
     from a chunk's model signatures (one per episode) to its per-episode inputs besides

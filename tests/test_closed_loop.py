@@ -113,6 +113,30 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
     assert not np.allclose(np.asarray(z_next), np.asarray(z_noisy))
 
 
+def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results():
+    """A notebook changing a gain keeps the compiled program; the reused program computes
+    exactly what a fresh compile for that gain computes."""
+    from mjx_regrasp.config import load_config
+
+    small = ["episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
+             "gait.relax_cycles=20", "gait.move_cycles=30", "explore.max_cycles=40", "gait.regrip_cycles=20"]
+    programs = {}
+    m_a, _, _ = experiments.run_batch(load_config(overrides=small), programs=programs)
+    soft = load_config(overrides=small + ["controller.kp_pos=0.4"])
+    m_b, _, _ = experiments.run_batch(soft, programs=programs)
+    assert len(programs) == 1
+    m_fresh, _, _ = experiments.run_batch(soft)
+    for k in m_b:
+        np.testing.assert_array_equal(m_b[k], m_fresh[k], err_msg=k)
+    assert not np.array_equal(m_a["orientation_error_max_rad"], m_b["orientation_error_max_rad"])
+    from mjx_regrasp.sweep import batch_program_key
+
+    key = batch_program_key(soft, 2)
+    assert batch_program_key(load_config(overrides=small + ["gait.move_cycles=31"]), 2) != key  # schedule
+    assert batch_program_key(load_config(overrides=small + ["object.mass_kg=0.04"]), 2) != key  # model
+    assert batch_program_key(soft, 3) != key  # batch size
+
+
 CONTROLLER_MODULES = ["controller", "local_controller", "exploration", "force_planner", "grasp_quality",
                       "gait", "kinematics"]
 
