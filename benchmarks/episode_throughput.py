@@ -24,6 +24,8 @@ def main(argv=None):
     from mjx_regrasp import episode, mujoco_driver, scene
     from mjx_regrasp.cli import enable_compilation_cache
     from mjx_regrasp.config import load_config
+    from mjx_regrasp.controller import Params
+    from mjx_regrasp.sensors import NoiseParams
 
     p = argparse.ArgumentParser()
     p.add_argument("--impl", nargs="+", default=["jax"])
@@ -39,14 +41,15 @@ def main(argv=None):
         sc = scene.make_scene(cfg)
         ep = episode.Episode(sc)
         fn = ep.run_batch_fn()
+        params, noise = Params.from_config(cfg), NoiseParams.from_config(cfg.noise)
         for b in a.batch:
             d0 = scene.reset(sc, b)
             idx = jnp.arange(b)
             t0 = time.perf_counter()
-            final, _ = jax.block_until_ready(fn(d0, idx))
+            final, _ = jax.block_until_ready(fn(d0, idx, params, noise))
             compile_s = time.perf_counter() - t0
             t0 = time.perf_counter()
-            final, _ = jax.block_until_ready(fn(d0, idx))
+            final, _ = jax.block_until_ready(fn(d0, idx, params, noise))
             run_s = time.perf_counter() - t0
             m = episode.metrics(final, cfg)
             steps = b * ep.n_cycles * cfg.sim.substeps

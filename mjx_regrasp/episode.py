@@ -224,8 +224,9 @@ class Episode:
         return s, log
 
     def run_batch_fn(self):
-        """jit(vmap(run)) over (data, episode index)."""
-        return jax.jit(jax.vmap(lambda d, e: self.run(d, e)))
+        """jit(vmap(run)) over (data, episode index), with one Params and NoiseParams for the
+        whole batch as inputs (not constants): other gains or noise need no new compile."""
+        return jax.jit(jax.vmap(lambda d, e, p, n: self.run(d, e, p, n), in_axes=(0, 0, None, None)))
 
 
 def metrics(final: EpisodeState | Accumulators, cfg: Config) -> dict[str, np.ndarray]:

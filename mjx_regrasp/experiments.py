@@ -45,19 +45,15 @@ def run_batch(cfg: Config, batch: int | None = None, scene=None, episodes=None, 
     """
     from .controller import Params
     from .sensors import NoiseParams
-    from .sweep import batch_program_key
+    from .sweep import batch_program_key, reuse_program
 
     idx = jnp.arange(cfg.episode.batch if batch is None else batch) if episodes is None else jnp.asarray(episodes)
-    key = batch_program_key(cfg, int(idx.size))
-    entry = None if programs is None else programs.get(key)
-    if entry is None:
+
+    def build():
         sc = scene_mod.make_scene(cfg) if scene is None else scene
-        ep = Episode(sc, cfg)
-        fn = jax.jit(jax.vmap(lambda d, e, p, n: ep.run(d, e, p, n), in_axes=(0, 0, None, None)))
-        entry = (fn, scene_mod.reset(sc, int(idx.size)))
-        if programs is not None:
-            programs[key] = entry
-    fn, d0 = entry
+        return Episode(sc, cfg).run_batch_fn(), scene_mod.reset(sc, int(idx.size))
+
+    fn, d0 = reuse_program(programs, batch_program_key(cfg, int(idx.size)), build)
     t0 = time.perf_counter()
     final, log = fn(d0, idx, Params.from_config(cfg), NoiseParams.from_config(cfg.noise))
     final = jax.block_until_ready(final)

@@ -421,16 +421,12 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
     point_params = stack([Params.from_config(c) for c in cfgs])
     point_noise = stack([NoiseParams.from_config(c.noise) for c in cfgs])
+    point_models = [model_signature(p) for p in pts]  # selects each episode's model variant
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in compiled:
-            key = program_key(cfgs, pts, group_points[g], padded, n_dev)
-            prog = None if programs is None else programs.get(key)
-            if prog is None:
-                prog = _compile_group(cfgs, pts, group_points[g], padded)
-                if programs is not None:
-                    programs[key] = prog
-            compiled[g] = prog
+            compiled[g] = reuse_program(programs, program_key(cfgs, pts, group_points[g], padded, n_dev),
+                                        lambda g=g: _compile_group(cfgs, pts, group_points[g], padded))
         fn, inputs = compiled[g]
         cfg = cfgs[group_points[g][0]]
         pairs = list(chunk.episodes)
@@ -439,7 +435,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         rows = jnp.asarray([p for p, _ in pairs_padded])
         take = lambda tree, rows=rows: jax.tree.map(lambda a: a[rows], tree)  # noqa: E731
         acc = fn(jnp.asarray([e for _, e in pairs_padded]), take(point_params), take(point_noise),
-                 *inputs([model_signature(pts[p]) for p, _ in pairs_padded]))
+                 *inputs([point_models[p] for p, _ in pairs_padded]))
         if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
             from jax.experimental import multihost_utils
 
@@ -475,23 +471,34 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def _static_values(cfg) -> dict:
+    """Every config value that is compiled into the episode program (not a traced input)."""
+    from .config import to_dict
+
+    return {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
+
+
 def program_key(cfgs, pts, point_ids: list[int], padded: int, n_devices: int) -> str:
     """What a group's compiled program depends on: every non-traced config value (the
     group shares them), its model variants in order, the chunk shape and the device count."""
-    from .config import to_dict
-
-    static = {k: v for k, v in _flatten(to_dict(cfgs[point_ids[0]])).items() if not is_traced(k)}
     variants = list(dict.fromkeys(json.dumps(model_signature(pts[p])) for p in point_ids))
-    return json.dumps({"static": static, "variants": variants, "padded": padded, "devices": n_devices},
-                      sort_keys=True)
+    return json.dumps({"static": _static_values(cfgs[point_ids[0]]), "variants": variants, "padded": padded,
+                       "devices": n_devices}, sort_keys=True)
 
 
 def batch_program_key(cfg, batch: int) -> str:
     """`experiments.run_batch`'s program: every non-traced config value and the batch size."""
-    from .config import to_dict
+    return json.dumps({"static": _static_values(cfg), "batch": batch}, sort_keys=True)
 
-    static = {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
-    return json.dumps({"static": static, "batch": batch}, sort_keys=True)
+
+def reuse_program(programs: dict | None, key: str, build):
+    """programs[key], built (and kept, if `programs` is a dict) on first use."""
+    prog = None if programs is None else programs.get(key)
+    if prog is None:
+        prog = build()
+        if programs is not None:
+            programs[key] = prog
+    return prog
 
 
 def _compile_group(cfgs, pts, point_ids: list[int], padded: int):
