@@ -186,8 +186,8 @@ def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, r
 
 
 def test_program_key_changes_with_the_program_only():
-    """Reused programs must be the same program: traced values and the seed of random axes
-    do not change the key; a static key, a model variant, the chunk shape or devices do."""
+    """Reused programs must be the same program: traced values do not change the key; a
+    static key, a model variant (and its order), the seed, the chunk shape or devices do."""
 
     def key(padded=2, n_dev=1, **kw):
         spec = _spec(**kw)
