@@ -127,7 +127,10 @@ class GraspConfig(_Section):
     """Where the object starts and where each fingertip first touches it (paper: known)."""
 
     _key = "grasp"
-    object_pos_palm_m: tuple[float, float, float] = _field((0.01, -0.045, 0.13), -0.2, 0.2)
+    # where the finger links clear the sphere (2.4 mm, the middle finger's proximal link):
+    # at (0.01, -0.045, 0.13) the middle finger's middle link pressed 1.4 mm into it, an
+    # unsensed fifth contact
+    object_pos_palm_m: tuple[float, float, float] = _field((0.012, -0.04, 0.126), -0.2, 0.2)
     # contact directions from the object centre, as angles about the palm y axis from +z
     # towards +x, in FINGERS order (th, ff, mf, rf). A cross on the horizontal great circle:
     # thumb opposite the middle finger, fore and ring fingers at +-75 deg, so that ANY three
@@ -139,6 +142,9 @@ class GraspConfig(_Section):
     object_quat_palm: tuple[float, float, float, float] = _field((0.5, 0.5, 0.5, 0.5), -1.0, 1.0)
     squeeze_m: float = _field(0.002, 0.0, 0.01, doc="servo target inside the surface: the initial grip")
     ik_tolerance_m: float = _field(1e-4, 1e-7, 1e-2, doc="grasp solution must reach its points this well")
+    link_clearance_m: float = _field(0.001, -1.0, 0.05, doc="every finger link but the tips must clear "
+                                     "the object by this at the initial grasp (only the tips sense contact); "
+                                     "negative: links may be inside it by that much")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +223,13 @@ class GaitConfig(_Section):
     move_cycles: int = _field(80, 1, 100_000)
     regrip_cycles: int = _field(50, 1, 100_000)
     rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
+    reposition: bool = _field(False, doc="beyond the paper: after MOVE the relaxed finger lifts off and "
+                              "returns to its contact direction at release (RETURN)")
+    return_cycles: int = _field(80, 1, 100_000, doc="RETURN phase length (with reposition)")
+    return_lead_steps: float = _field(1.0, -10.0, 10.0, doc="RETURN aims this many rotation steps against "
+                                      "the turn from the release direction")
+    reposition_clearance_m: float = _field(0.003, 0.0, 0.05, doc="lift-off height of the returning fingertip")
+    reposition_speed_m_s: float = _field(0.04, 1e-4, 1.0, doc="speed limit of the returning fingertip")
 
     def validate(self):
         if len(set(self.order)) != len(self.order):

@@ -21,7 +21,10 @@ from .config import FINGERS, Config
 from .force_planner import ForcePlan, plan
 from .local_controller import ControllerParams
 from .sensors import Observation
-from .spatial import quat_from_rotvec, quat_mul
+from .spatial import quat_from_rotvec, quat_mul, quat_to_mat
+
+RETURN_HOVER_M = 5e-4  # the returning tip stops this far above its release distance
+RETURN_GAIN = 0.3  # fraction of the remaining way commanded per cycle (then speed-limited)
 
 
 class ControllerCarry(NamedTuple):
@@ -29,6 +32,8 @@ class ControllerCarry(NamedTuple):
     explore: exploration.ExploreState
     ref_pos_m: jax.Array  # (3,) tracked object pose at release: "rotate in place"
     ref_quat: jax.Array  # (4,)
+    home_dir: jax.Array  # (4, 3) object centre -> fingertip centre at release, palm frame
+    home_dist_m: jax.Array  # (4,) their distances
 
 
 class ControlInfo(NamedTuple):
@@ -79,7 +84,8 @@ class Controller:
     def init(self, z0: jax.Array, obs: Observation) -> ControllerCarry:
         ex = exploration.init(self.cfg.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
         return ControllerCarry(local=local_controller.init(z0), explore=ex,
-                               ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat)
+                               ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat,
+                               home_dir=jnp.zeros((len(FINGERS), 3)), home_dist_m=jnp.zeros(len(FINGERS)))
 
     def quality(self, est, jac, next_active, params: ControllerParams | None = None):
         p = self.params.controller if params is None else params
@@ -88,6 +94,33 @@ class Controller:
         phi_s = grasp_quality.stability(est.point_m, next_passive, p.char_length_m)
         smin = grasp_quality.sigma_min(est.point_m, next_passive, p.char_length_m)
         return phi_m, phi_s, smin
+
+    def _return_step(self, ph, centres, obj_pos, obj_quat, home_dir, home_dist):
+        """Beyond the paper (gait.reposition), the RETURN phase after MOVE: the relaxed
+        fingertip lifts off by the clearance, travels to its contact direction at release
+        (palm frame, about the tracked object centre) turned `return_lead_steps` rotation
+        steps against the turn, and comes down to just above the surface. With a lead of one
+        step, the four steps it is then carried until its next return take it from one step
+        behind to three steps past its release direction. Without RETURN the fingers ride
+        round with the object, 4 steps per gait cycle, to the ends of their workspace
+        (Algorithm 1 slides 1-2 mm per visit). Speed-limited; per cycle (4, 3) m."""
+        g = self.cfg.gait
+        s = (ph.tau + 1.0) / self.schedule.ret
+        # lift in the first quarter (smoothly: the finger unloads over several cycles),
+        # travel, come down in the last quarter to just above the surface: the touch is
+        # left to the force loop, so the servo targets do not wind up against the object
+        lift = g.reposition_clearance_m * gait.smooth(jnp.minimum(s, 1.0 - s) / 0.25)
+        axis = quat_to_mat(obj_quat)[:, 0]
+        lead = quat_to_mat(quat_from_rotvec(-g.return_lead_steps * self.schedule.step_rad * axis))
+        rel = centres - obj_pos
+        here = rel / jnp.maximum(jnp.linalg.norm(rel, axis=-1, keepdims=True), 1e-9)
+        # straight up while lifting (a sideways step would drag the tip over the surface)
+        direction = jnp.where(s < 0.25, here, home_dir @ lead.T)
+        target = obj_pos + direction * (home_dist + lift + RETURN_HOVER_M)[:, None]
+        step = RETURN_GAIN * (target - centres)
+        vmax = g.reposition_speed_m_s * self.cfg.sim.control_dt_s
+        norm = jnp.linalg.norm(step, axis=-1, keepdims=True)
+        return step * jnp.minimum(1.0, vmax / jnp.maximum(norm, 1e-12))
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
              params: Params | None = None) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
@@ -129,8 +162,20 @@ class Controller:
         slide = jnp.where(exploring, velocity * cfg.sim.control_dt_s, 0.0)
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
         dp = jnp.where((is_active & exploring)[:, None], 0.0, dp)  # the slider leaves the object
-        local = local_controller.command(self.kin, p, local, obs, est, fplan, dp, dx_extra)
-        carry = c._replace(local=local, explore=ex, ref_pos_m=ref_pos, ref_quat=ref_quat)
+        rel = centres - obs.object_pos_m
+        dist = jnp.linalg.norm(rel, axis=-1)
+        home_dir = jnp.where(fixed, rel / jnp.maximum(dist, 1e-9)[:, None], c.home_dir)
+        home_dist = jnp.where(fixed, dist, c.home_dist_m)
+        force_on = jnp.ones(len(FINGERS), bool)
+        if cfg.gait.reposition:
+            returning = is_active & (ph.phase == gait.RETURN)
+            dx_ret = self._return_step(ph, centres, obs.object_pos_m, obs.object_quat, home_dir, home_dist)
+            dp = jnp.where(returning[:, None], 0.0, dp)
+            dx_extra = jnp.where(returning[:, None], dx_ret, dx_extra)
+            force_on = ~returning
+        local = local_controller.command(self.kin, p, local, obs, est, fplan, dp, dx_extra, force_on)
+        carry = c._replace(local=local, explore=ex, ref_pos_m=ref_pos, ref_quat=ref_quat,
+                           home_dir=home_dir, home_dist_m=home_dist)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=ref_pos, target_quat=target_quat,
                            phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi, explore=ex)

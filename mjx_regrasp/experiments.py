@@ -118,7 +118,7 @@ def _time_s(log, cfg):
 
 def _shade_phases(ax, log, cfg, ep=0):
     colors = {gait.FIXED: "0.85", gait.SETTLE: "0.93", gait.RELAX: "#fde2c8", gait.MOVE: "#d6e8fa",
-              gait.EXPLORE: "#dff2d8", gait.REGRIP: "#f3d9f0"}
+              gait.EXPLORE: "#dff2d8", gait.REGRIP: "#f3d9f0", gait.RETURN: "#fff6bf"}
     t = _time_s(log, cfg)
     ph = log["phase"][ep]
     start = 0

@@ -5,6 +5,8 @@
     then for each of K gait cycles, for each finger X in `order` (default R, M, F, T):
       RELAX    X's planned force falls to the touch force          (S_X)
       MOVE     the three passive fingers rotate the object one step (S_X)
+      RETURN   (gait.reposition only, beyond the paper) X lifts off, returns to its
+               contact direction at release and comes down to the surface (S_X)
       EXPLORE  X slides over the surface by Algorithm 1             (S_X)
       REGRIP   X's force returns to the planner's grip force        (-> S_none)
 
@@ -21,8 +23,9 @@ import numpy as np
 
 from .config import FINGERS, Config
 
-FIXED, SETTLE, RELAX, MOVE, EXPLORE, REGRIP = range(6)
-PHASES = ("fixed", "settle", "relax", "move", "explore", "regrip")
+FIXED, SETTLE, RELAX, MOVE, EXPLORE, REGRIP, RETURN = range(7)
+PHASES = ("fixed", "settle", "relax", "move", "explore", "regrip", "return")
+VISIT_PHASES = (RELAX, MOVE, RETURN, EXPLORE, REGRIP)  # their order within a finger visit
 NONE = -1  # no active finger (S_none)
 
 
@@ -42,6 +45,7 @@ class Schedule(NamedTuple):
     fixed: int
     settle: int
     relax: int
+    ret: int  # RETURN cycles (0: the paper's gait)
     move: int
     explore: int
     regrip: int
@@ -51,7 +55,7 @@ class Schedule(NamedTuple):
 
     @property
     def visit_len(self) -> int:
-        return self.relax + self.move + self.explore + self.regrip
+        return self.relax + self.ret + self.move + self.explore + self.regrip
 
     @property
     def total(self) -> int:
@@ -61,14 +65,15 @@ class Schedule(NamedTuple):
 def schedule(cfg: Config) -> Schedule:
     g = cfg.gait
     return Schedule(
-        fixed=g.fixed_cycles, settle=g.settle_cycles, relax=g.relax_cycles, move=g.move_cycles,
+        fixed=g.fixed_cycles, settle=g.settle_cycles, relax=g.relax_cycles,
+        ret=g.return_cycles if g.reposition else 0, move=g.move_cycles,
         explore=cfg.explore.max_cycles, regrip=g.regrip_cycles,
         visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
         order=tuple(FINGERS.index(f) for f in g.order), step_rad=g.rotation_step_rad,
     )
 
 
-def _smooth(x):
+def smooth(x):
     """0 -> 1 with zero slope at both ends (smoothstep)."""
     x = jnp.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
@@ -81,23 +86,24 @@ def at(s: Schedule, t: jax.Array) -> GaitPhase:
     u = t - start
     visit = jnp.where(u >= 0, jnp.minimum(u // s.visit_len, s.visits - 1), -1)
     w = jnp.where(u >= 0, u - jnp.maximum(visit, 0) * s.visit_len, 0)
-    bounds = np.cumsum([s.relax, s.move, s.explore, s.regrip])
-    inner = jnp.searchsorted(jnp.asarray(bounds), w, side="right")  # 0..3 (4 = past the end)
-    inner = jnp.minimum(inner, 3)
+    bounds = np.cumsum([s.relax, s.move, s.ret, s.explore, s.regrip])
+    inner = jnp.searchsorted(jnp.asarray(bounds), w, side="right")  # 0..4 (5 = past the end)
+    inner = jnp.minimum(inner, 4)  # a zero-length RETURN is skipped: its bound equals MOVE's
     begin = jnp.asarray(np.concatenate([[0], bounds[:-1]]))[inner]
     tau_visit = w - begin
-    phase = jnp.where(t < s.fixed, FIXED, jnp.where(u < 0, SETTLE, RELAX + inner))
+    phase = jnp.where(t < s.fixed, FIXED, jnp.where(u < 0, SETTLE, jnp.asarray(VISIT_PHASES)[inner]))
     tau = jnp.where(t < s.fixed, t, jnp.where(u < 0, t - s.fixed, tau_visit))
     in_gait = (u >= 0) & (u < s.visits * s.visit_len)
     active = jnp.where(in_gait, order[jnp.maximum(visit, 0) % len(s.order)], NONE)
     next_active = order[(jnp.maximum(visit, 0) + 1) % len(s.order)]
-    relax_blend = 1.0 - _smooth((tau + 1) / s.relax)
-    regrip_blend = _smooth((tau + 1) / s.regrip)
-    blend = jnp.select([phase == RELAX, phase == REGRIP, (phase == MOVE) | (phase == EXPLORE)],
+    relax_blend = 1.0 - smooth((tau + 1) / s.relax)
+    regrip_blend = smooth((tau + 1) / s.regrip)
+    blend = jnp.select([phase == RELAX, phase == REGRIP, (phase == MOVE) | (phase == EXPLORE) | (phase == RETURN)],
                        [relax_blend, regrip_blend, 0.0], 1.0)
     blend = jnp.where(in_gait, blend, 1.0)
-    done_steps = jnp.where(u >= 0, jnp.maximum(visit, 0), 0) + jnp.where((phase > MOVE) & in_gait, 1, 0)
-    ramp = jnp.where((phase == MOVE) & in_gait, _smooth((tau + 1) / s.move), 0.0)
+    after_move = (phase == RETURN) | (phase == EXPLORE) | (phase == REGRIP)
+    done_steps = jnp.where(u >= 0, jnp.maximum(visit, 0), 0) + jnp.where(after_move & in_gait, 1, 0)
+    ramp = jnp.where((phase == MOVE) & in_gait, smooth((tau + 1) / s.move), 0.0)
     past_end = u >= s.visits * s.visit_len
     done_steps = jnp.where(past_end, s.visits, done_steps)
     rotation = s.step_rad * (done_steps + ramp)

@@ -117,10 +117,14 @@ def command(
     fplan: ForcePlan,
     dp: jax.Array,
     dx_extra: jax.Array,
+    force_on: jax.Array | None = None,
 ) -> ControllerState:
-    """Composite position/force correction -> IK -> new servo targets."""
+    """Composite position/force correction -> IK -> new servo targets. `force_on` (4,)
+    switches a finger's force loop off (a finger in free flight has no force to track)."""
     err = fplan.magnitude_n - est.force_n
     force_term = (p.kf_p * (err - s.force_err_prev_n) + p.kf_i * err)[:, None] * fplan.direction
+    if force_on is not None:
+        force_term = jnp.where(force_on[:, None], force_term, 0.0)
     dx = p.kp_pos * dp + force_term + dx_extra
     norm = jnp.linalg.norm(dx, axis=-1, keepdims=True)
     dx = dx * jnp.minimum(1.0, p.max_step_m / jnp.maximum(norm, 1e-12))

@@ -180,6 +180,39 @@ def solve_grasp(cfg: Config, kin: kinematics.HandKinematics) -> tuple[np.ndarray
     return np.asarray(z_touch, np.float64), np.asarray(z_press, np.float64)
 
 
+def link_clearances(m: mujoco.MjModel, qpos: np.ndarray) -> dict[str, float]:
+    """Signed distance (m) from the object to every hand geom that can touch it, fingertips
+    excepted, at joint configuration `qpos` (negative: the link is inside the object)."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    obj = m.geom(OBJECT_GEOM).id
+    tips = {m.geom(f"{f}_tip").id for f in FINGERS}
+    out = {}
+    for g in range(m.ngeom):
+        touches = (m.geom_contype[g] & m.geom_conaffinity[obj]) or (m.geom_conaffinity[g] & m.geom_contype[obj])
+        if g == obj or g in tips or not touches or m.geom_bodyid[g] == 0:
+            continue
+        name = m.geom(g).name or f"{m.body(m.geom_bodyid[g]).name} (geom {g})"
+        out[name] = float(mujoco.mj_geomDistance(m, d, g, obj, 0.1, None))
+    return out
+
+
+def check_link_clearance(cfg: Config, m: mujoco.MjModel, qpos: np.ndarray) -> None:
+    """The controller senses fingertip contacts only: a link touching the object at the
+    initial grasp is an unsensed extra contact that holds and pushes the object."""
+    gaps = link_clearances(m, qpos)
+    if not gaps:
+        return
+    name, gap = min(gaps.items(), key=lambda kv: kv[1])
+    if gap < cfg.grasp.link_clearance_m:
+        raise ConfigError(
+            f"grasp: link {name} is {gap * 1e3:.2f} mm from the object at the initial grasp, "
+            f"grasp.link_clearance_m asks for {cfg.grasp.link_clearance_m * 1e3:.2f} mm; "
+            "move grasp.object_pos_palm_m or change object.radius_m / grasp.azimuth_rad"
+        )
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scene:
     """Everything compiled for one configuration (hashed by identity: safe as a jit/cache key)."""
@@ -212,6 +245,7 @@ def make_scene(cfg: Config, path: Path | None = None) -> Scene:
     z_touch, z_press = solve_grasp(cfg, kin)
     qpos0 = m.qpos0.copy()
     qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(z_touch)))
+    check_link_clearance(cfg, m, qpos0)
     model = mjx.put_model(m, impl=cfg.sim.impl)
     return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=z_press)
 

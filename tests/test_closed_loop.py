@@ -69,6 +69,32 @@ def test_c_mujoco_reaches_the_same_outcome(cfg, scene, mjx_batch):
     assert int(m["regrasps_completed"]) == 4
 
 
+MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
+POSTURE_DRIFT_MAX = 0.2  # of each actuator's range, final servo targets vs the initial grasp
+
+
+def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
+    """Beyond the paper (gait.reposition): in each visit the relaxed finger lifts off and
+    returns to its contact direction at release, so over five gait cycles the fingers stay
+    in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
+    noise. (Without it the same episode drops after 7 regrasps at ~39 deg: the fingers ride
+    round with the object, scripts/gait_drift.py.)"""
+    from mjx_regrasp import scene as scene_mod
+    from mjx_regrasp.config import load_config
+
+    cfg = load_config(overrides=[f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    sc = scene_mod.make_scene(cfg)
+    final, _ = mujoco_driver.run_episode(Episode(sc, cfg), 0)
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert int(m["regrasps_completed"]) == 4 * MULTI_CYCLES
+    assert float(m["rotation_achieved_rad"]) > np.radians(90.0)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
+    drift = np.abs(np.asarray(final.ctrl.local.z) - sc.ctrl0) / (hi - lo)
+    assert drift.max() < POSTURE_DRIFT_MAX
+
+
 def test_controller_step_jit_vmap_consistency(scene, cfg):
     from mjx_regrasp import scene as scene_mod
 

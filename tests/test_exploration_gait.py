@@ -122,3 +122,53 @@ def test_gait_visits_r_m_f_t_with_s_none_between():
     nxt = np.asarray(ph.next_active)[phase == gait.EXPLORE]
     act = active[phase == gait.EXPLORE]
     assert all(int(n) == [3, 2, 1, 0][([3, 2, 1, 0].index(int(a)) + 1) % 4] for a, n in zip(act, nxt))
+
+
+def test_return_step_lifts_travels_one_step_ahead_of_home_and_is_speed_limited(scene):
+    """gait.reposition (beyond the paper): the relaxed fingertip's path in RETURN, per cycle."""
+    from mjx_regrasp.controller import RETURN_HOVER_M, Controller
+
+    cfg = load_config(overrides=["gait.reposition=true"])
+    ctl = Controller(cfg, scene.kin)
+    g, sch = cfg.gait, ctl.schedule
+    vmax_m = g.reposition_speed_m_s * cfg.sim.control_dt_s
+    obj, quat = jnp.array([0.01, -0.04, 0.12]), jnp.array([1.0, 0.0, 0.0, 0.0])  # object x = palm x
+    home_dir = jnp.tile(jnp.array([0.0, 0.0, 1.0]), (4, 1))
+    home_dist = jnp.full(4, 0.03)
+    th = g.rotation_step_rad
+    lead_dir = jnp.array([0.0, np.sin(th), np.cos(th)])  # z turned by -step about x
+
+    def phase(tau):
+        return gait.GaitPhase(*(jnp.asarray(v) for v in (gait.RETURN, 0, 3, 0, tau, 0.0, 0.0)))
+
+    # mid-way, far from home: full speed, straight towards the lead direction plus the clearance
+    far = obj + jnp.array([0.03, 0.0, 0.0])
+    dx = ctl._return_step(phase(sch.ret // 2), jnp.tile(far, (4, 1)), obj, quat, home_dir, home_dist)
+    assert float(jnp.linalg.norm(dx[0])) == pytest.approx(vmax_m, rel=1e-5)
+    target = obj + lead_dir * (0.03 + g.reposition_clearance_m + RETURN_HOVER_M)
+    np.testing.assert_allclose(dx[0] / vmax_m, (target - far) / jnp.linalg.norm(target - far), atol=1e-6)
+    # on the lead direction mid-way, the tip is held off the surface: it moves outwards
+    on_lead = jnp.tile(obj + lead_dir * 0.03, (4, 1))
+    up = ctl._return_step(phase(sch.ret // 2), on_lead, obj, quat, home_dir, home_dist)
+    assert float(up[0] @ lead_dir) > 0.9 * vmax_m
+    # in the last cycle it comes down to just above the surface (the touch is the force loop's)
+    high = on_lead + lead_dir * g.reposition_clearance_m
+    down = ctl._return_step(phase(sch.ret - 1), high, obj, quat, home_dir, home_dist)
+    assert float(down[0] @ lead_dir) < 0
+
+
+def test_gait_with_reposition_inserts_return_after_move():
+    cfg = load_config(overrides=["gait.reposition=true", "gait.cycles=1"])
+    s = gait.schedule(cfg)
+    assert s.ret == cfg.gait.return_cycles and s.visit_len == (cfg.gait.relax_cycles + s.ret + cfg.gait.move_cycles
+                                                              + cfg.explore.max_cycles + cfg.gait.regrip_cycles)
+    t = np.arange(s.fixed + s.settle, s.fixed + s.settle + s.visit_len)
+    ph = jax.vmap(lambda x: gait.at(s, x))(jnp.asarray(t))
+    phase = np.asarray(ph.phase)
+    runs = [int(p) for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
+    assert runs == [gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP]
+    # the step is complete and held while the finger returns, on the three-finger plan
+    rot = np.asarray(ph.rotation_rad)[phase == gait.RETURN]
+    np.testing.assert_allclose(rot, cfg.gait.rotation_step_rad, rtol=1e-6)
+    assert (np.asarray(ph.blend)[phase == gait.RETURN] == 0).all()
+    assert gait.schedule(load_config()).ret == 0  # the paper's gait has no RETURN

@@ -99,6 +99,24 @@ def test_unreachable_grasp_is_a_config_error():
         scene_mod.make_scene(cfg)
 
 
+def test_initial_grasp_touches_the_object_with_the_fingertips_only(scene, cfg):
+    """Only the fingertips sense contact: every other link must clear the sphere."""
+    gaps = scene_mod.link_clearances(scene.mj_model, scene.qpos0)
+    assert len(gaps) >= 8  # proximal and middle links of four fingers, and the palm
+    assert min(gaps.values()) >= cfg.grasp.link_clearance_m
+    d = scene_mod.mj_reset(scene)
+    tips = {scene.mj_model.geom(f"{f}_tip").id for f in FINGERS}
+    obj = scene.mj_model.geom("object").id
+    pairs = {(c.geom1, c.geom2) for c in d.contact[: d.ncon]}
+    assert all(obj in p and (set(p) - {obj}) <= tips for p in pairs) and len(pairs) == 4
+
+
+def test_a_link_inside_the_object_is_a_config_error():
+    # the grasp of earlier commits: the middle finger's middle link 1.4 mm inside the sphere
+    with pytest.raises(ConfigError, match=r"link mf_middle .* -1\.4\d mm .*grasp.link_clearance_m"):
+        scene_mod.make_scene(load_config(overrides=["grasp.object_pos_palm_m=[0.01, -0.045, 0.13]"]))
+
+
 def test_missing_warp_gives_install_hint(monkeypatch):
     import builtins
 
@@ -117,7 +135,7 @@ def test_missing_warp_gives_install_hint(monkeypatch):
 def test_model_stack_batches_only_the_differing_fields(scene):
     """Stacked variants: each built model carries its own object fields, the rest is the
     template; each episode's initial data equals that variant's own reset."""
-    other = scene_mod.make_scene(load_config(overrides=["object.radius_m=0.027", "object.mass_kg=0.1",
+    other = scene_mod.make_scene(load_config(overrides=["object.radius_m=0.026", "object.mass_kg=0.1",
                                                         "object.friction=0.6"]))
     stack = scene_mod.stack_models([scene, other])
     geom = scene.mj_model.geom(scene_mod.OBJECT_GEOM).id
