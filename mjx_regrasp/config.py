@@ -129,8 +129,9 @@ class GraspConfig(_Section):
     _key = "grasp"
     # where the finger links clear the sphere (2.4 mm, the middle finger's proximal link):
     # at (0.01, -0.045, 0.13) the middle finger's middle link pressed 1.4 mm into it, an
-    # unsensed fifth contact
-    object_pos_palm_m: tuple[float, float, float] = _field((0.012, -0.04, 0.126), -0.2, 0.2)
+    # unsensed fifth contact; at x = 0.012 the fore finger's abduction reaches its limit
+    # within the first gait cycle (its force then leaves the plan: RMS error 0.13 N, not 0.06)
+    object_pos_palm_m: tuple[float, float, float] = _field((0.01, -0.04, 0.126), -0.2, 0.2)
     # contact directions from the object centre, as angles about the palm y axis from +z
     # towards +x, in FINGERS order (th, ff, mf, rf). A cross on the horizontal great circle:
     # thumb opposite the middle finger, fore and ring fingers at +-75 deg, so that ANY three
