@@ -4,11 +4,14 @@ actuators are to their limits, over several gait cycles, with C MuJoCo (sequenti
     python scripts/gait_drift.py [--set gait.cycles=6] [--set gait.rotation_step_rad=0] ...
     python scripts/gait_drift.py --gravity 0 --set gait.rotation_step_rad=0   # no weight at all
     python scripts/gait_drift.py --impratio 50 --set sim.solver_iterations=50  # stiffer friction
+    python scripts/gait_drift.py --set gait.reposition=true --set gait.cycles=5  # 100 deg, no drop
 
 Angles are measured about the object centre in the palm frame: `plane` is the angle in the
 grasp plane (palm x-z, about the rotation axis, palm y), `elev` the angle out of it (palm y is
 up: gravity is -y). `margin` is each actuator's target in [0, 1] of its range. This is the
-evidence behind issue 3's note on multi-cycle drift (contacts creep even at zero rotation).
+evidence behind issue 3's note on multi-cycle drift: with the paper's gait the fingers ride
+round with the object (and creep even at zero rotation) until the grasp fails after 7
+regrasps; with `gait.reposition` each finger's angles come back every cycle.
 `--gravity`, `--impratio` and `--noslip` change the C MuJoCo model of this diagnostic only
 (the physics questions behind that note: is it the weight, is it MuJoCo's soft friction?).
 """
