@@ -23,7 +23,7 @@ from .local_controller import ControllerParams
 from .sensors import Observation
 from .spatial import quat_from_rotvec, quat_mul, quat_to_mat
 
-RETURN_HOVER_M = 5e-4  # the returning tip stops this far above its release distance
+RETURN_HOVER_M = 1e-3  # the returning tip stops this far above its release distance
 RETURN_GAIN = 0.3  # fraction of the remaining way commanded per cycle (then speed-limited)
 
 
@@ -169,7 +169,11 @@ class Controller:
         force_on = jnp.ones(len(FINGERS), bool)
         if cfg.gait.reposition:
             returning = is_active & (ph.phase == gait.RETURN)
-            dx_ret = self._return_step(ph, centres, obs.object_pos_m, obs.object_quat, home_dir, home_dist)
+            # the path is closed on the commanded tip positions (FK of the servo targets),
+            # not the measured ones: integrating the error of a lagging finger into the
+            # targets overshoots, and the tip lands hard (measured: 0.9 N instead of 0.1 N)
+            commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, local.z))
+            dx_ret = self._return_step(ph, commanded, obs.object_pos_m, obs.object_quat, home_dir, home_dist)
             dp = jnp.where(returning[:, None], 0.0, dp)
             dx_extra = jnp.where(returning[:, None], dx_ret, dx_extra)
             force_on = ~returning
