@@ -24,6 +24,7 @@ from .sensors import Observation
 from .spatial import quat_from_rotvec, quat_mul, quat_to_mat
 
 RETURN_HOVER_M = 1e-3  # the returning tip stops this far above its release distance
+RETURN_LIFT_SPEED_M_S = 0.005  # speed limit while the returning tip lifts off
 RETURN_GAIN = 0.3  # fraction of the remaining way commanded per cycle (then speed-limited)
 
 
@@ -118,7 +119,9 @@ class Controller:
         direction = jnp.where(s < 0.25, here, home_dir @ lead.T)
         target = obj_pos + direction * (home_dist + lift + RETURN_HOVER_M)[:, None]
         step = RETURN_GAIN * (target - centres)
-        vmax = g.reposition_speed_m_s * self.cfg.sim.control_dt_s
+        # unload slowly: a pressed tip that jumps out releases its force in a cycle or two,
+        # a kick to the three-finger grasp (measured: 0.5 N released, 0.0095 rad)
+        vmax = jnp.where(s < 0.25, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * self.cfg.sim.control_dt_s
         norm = jnp.linalg.norm(step, axis=-1, keepdims=True)
         return step * jnp.minimum(1.0, vmax / jnp.maximum(norm, 1e-12))
 
