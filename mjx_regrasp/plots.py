@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-METRICS = ("success_rate", "position_error_max_m", "orientation_error_max_rad", "rotation_achieved_rad",
+METRICS = ("success_rate", "drop_rate", "position_error_max_m", "orientation_error_max_rad", "rotation_achieved_rad",
            "force_error_rms_n", "regrasps_completed")
 
 
@@ -35,18 +35,19 @@ def plot_sweep(store: Path, out: Path | None = None) -> list[Path]:
             x = df[axis].to_numpy(float)
             name = ", ".join(f"{o}={v:g}" for o, v in zip(others, np.atleast_1d(label))) if others else None
             for ax, metric in zip(panels, METRICS):
-                if metric == "success_rate":
-                    y, lo, hi = df["success_rate"], df["success_ci_low"], df["success_ci_high"]
+                if metric.endswith("_rate"):  # fractions of all episodes, Wilson intervals
+                    kind = metric.removesuffix("_rate")
+                    y, lo, hi = df[metric], df[f"{kind}_ci_low"], df[f"{kind}_ci_high"]
                 else:
                     y, lo, hi = df[f"{metric}_mean"], df[f"{metric}_ci_low"], df[f"{metric}_ci_high"]
                 line = ax.plot(x, y, "o-", ms=4, label=name)[0]
                 ax.fill_between(x, lo.to_numpy(float), hi.to_numpy(float), color=line.get_color(), alpha=0.2)
                 ax.set_xlabel(axis)
-                ax.set_title(metric + ("" if metric == "success_rate" else " (held)"), fontsize=9)
+                ax.set_title(metric + ("" if metric.endswith("_rate") else " (held)"), fontsize=9)
         if others and len(summary.groupby(others)) <= 8:
             panels[0].legend(fontsize=7)
         fig.suptitle(f"{manifest['spec']['name']}: mean and 95 % interval per point "
-                     f"(success: Wilson; metrics: t over held episodes)", fontsize=10)
+                     f"(success, drops: Wilson; metrics: t over held episodes)", fontsize=10)
         fig.tight_layout()
         path = out / f"vs_{axis.replace('.', '_')}.png"
         fig.savefig(path, dpi=100)

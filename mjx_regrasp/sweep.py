@@ -299,7 +299,7 @@ def mean_interval(x: np.ndarray, confidence: float = 0.95) -> tuple[float, float
 
 
 def summarize(episodes, axis_keys: list[str]):
-    """Per point: n, drops, divergences, success rate (Wilson 95 %), metric means (t 95 %)
+    """Per point: n, drops, divergences, success and drop rates (Wilson 95 %), metric means (t 95 %)
     over held episodes only (dropped or diverged ones are counted, never averaged)."""
     import pandas as pd
 
@@ -313,6 +313,8 @@ def summarize(episodes, axis_keys: list[str]):
         k = int((df[SUCCESS] & held).sum())
         lo, hi = wilson_interval(k, len(df))
         row.update({"success_rate": k / len(df), "success_ci_low": lo, "success_ci_high": hi})
+        lo, hi = wilson_interval(row["dropped"], len(df))
+        row.update({"drop_rate": row["dropped"] / len(df), "drop_ci_low": lo, "drop_ci_high": hi})
         for c in metric_cols:
             m, lo, hi = mean_interval(df.loc[held, c].to_numpy())
             row.update({f"{c}_mean": m, f"{c}_ci_low": lo, f"{c}_ci_high": hi})

@@ -131,6 +131,8 @@ def test_summary_counts_drops_and_excludes_them_from_means():
     assert (s["n"], s["held"], s["dropped"], s["diverged"]) == (4, 2, 1, 1)
     assert s["position_error_max_m_mean"] == pytest.approx(2e-4)
     assert s["success_rate"] == pytest.approx(0.25)
+    assert s["drop_rate"] == pytest.approx(0.25)
+    assert (s["drop_ci_low"], s["drop_ci_high"]) == pytest.approx(sweep.wilson_interval(1, 4), rel=1e-12)
 
 
 @pytest.fixture(scope="module")
