@@ -21,10 +21,11 @@ from .config import FINGERS, Config
 from .force_planner import ForcePlan, plan
 from .local_controller import ControllerParams
 from .sensors import Observation
-from .spatial import quat_from_rotvec, quat_mul, quat_to_mat
+from .spatial import clip_norm, quat_from_rotvec, quat_mul, quat_to_mat, unit
 
 RETURN_HOVER_M = 1e-3  # the returning tip stops this far above its release distance
 RETURN_LIFT_SPEED_M_S = 0.005  # speed limit while the returning tip lifts off
+RETURN_LIFT_FRACTION = 0.25  # of RETURN: lifting off, and (mirrored) coming down
 RETURN_GAIN = 0.3  # fraction of the remaining way commanded per cycle (then speed-limited)
 
 
@@ -34,7 +35,7 @@ class ControllerCarry(NamedTuple):
     ref_pos_m: jax.Array  # (3,) tracked object pose at release: "rotate in place"
     ref_quat: jax.Array  # (4,)
     home_dir: jax.Array  # (4, 3) object centre -> fingertip centre at release, palm frame
-    home_dist_m: jax.Array  # (4,) their distances
+    home_dist_m: jax.Array  # (4,) their distances (both kept only with gait.reposition)
 
 
 class ControlInfo(NamedTuple):
@@ -68,7 +69,7 @@ class Params(NamedTuple):
 
 def _blend_plans(p3: ForcePlan, p4: ForcePlan, s) -> ForcePlan:
     d = (1.0 - s) * p3.direction + s * p4.direction
-    d = d / jnp.maximum(jnp.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
+    d = unit(d)
     return ForcePlan(direction=d, magnitude_n=(1.0 - s) * p3.magnitude_n + s * p4.magnitude_n,
                      centroid_m=(1.0 - s) * p3.centroid_m + s * p4.centroid_m)
 
@@ -110,20 +111,17 @@ class Controller:
         # lift in the first quarter (smoothly: the finger unloads over several cycles),
         # travel, come down in the last quarter to just above the surface: the touch is
         # left to the force loop, so the servo targets do not wind up against the object
-        lift = g.reposition_clearance_m * gait.smooth(jnp.minimum(s, 1.0 - s) / 0.25)
+        lift = g.reposition_clearance_m * gait.smooth(jnp.minimum(s, 1.0 - s) / RETURN_LIFT_FRACTION)
         axis = quat_to_mat(obj_quat)[:, 0]
         lead = quat_to_mat(quat_from_rotvec(-g.return_lead_steps * self.schedule.step_rad * axis))
-        rel = centres - obj_pos
-        here = rel / jnp.maximum(jnp.linalg.norm(rel, axis=-1, keepdims=True), 1e-9)
+        lifting = s < RETURN_LIFT_FRACTION
         # straight up while lifting (a sideways step would drag the tip over the surface)
-        direction = jnp.where(s < 0.25, here, home_dir @ lead.T)
+        direction = jnp.where(lifting, unit(centres - obj_pos), home_dir @ lead.T)
         target = obj_pos + direction * (home_dist + lift + RETURN_HOVER_M)[:, None]
-        step = RETURN_GAIN * (target - centres)
         # unload slowly: a pressed tip that jumps out releases its force in a cycle or two,
         # a kick to the three-finger grasp (measured: 0.5 N released, 0.0095 rad)
-        vmax = jnp.where(s < 0.25, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * self.cfg.sim.control_dt_s
-        norm = jnp.linalg.norm(step, axis=-1, keepdims=True)
-        return step * jnp.minimum(1.0, vmax / jnp.maximum(norm, 1e-12))
+        vmax = jnp.where(lifting, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * self.cfg.sim.control_dt_s
+        return clip_norm(RETURN_GAIN * (target - centres), vmax)
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
              params: Params | None = None) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
@@ -165,12 +163,12 @@ class Controller:
         slide = jnp.where(exploring, velocity * cfg.sim.control_dt_s, 0.0)
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
         dp = jnp.where((is_active & exploring)[:, None], 0.0, dp)  # the slider leaves the object
-        rel = centres - obs.object_pos_m
-        dist = jnp.linalg.norm(rel, axis=-1)
-        home_dir = jnp.where(fixed, rel / jnp.maximum(dist, 1e-9)[:, None], c.home_dir)
-        home_dist = jnp.where(fixed, dist, c.home_dist_m)
-        force_on = jnp.ones(len(FINGERS), bool)
-        if cfg.gait.reposition:
+        home_dir, home_dist = c.home_dir, c.home_dist_m
+        force_on = None  # every force loop on
+        if cfg.gait.reposition:  # the release directions, then the RETURN path
+            rel = centres - obs.object_pos_m
+            home_dir = jnp.where(fixed, unit(rel), home_dir)
+            home_dist = jnp.where(fixed, jnp.linalg.norm(rel, axis=-1), home_dist)
             returning = is_active & (ph.phase == gait.RETURN)
             # the path is closed on the commanded tip positions (FK of the servo targets),
             # not the measured ones: integrating the error of a lagging finger into the

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import optax
 
 from .config import ExplorationConfig
+from .spatial import clip_norm
 
 ESTIMATORS = ("per_axis", "least_squares")
 MIN_DISPLACEMENT_M = 1e-6  # below this an axis' finite difference is undefined: left out
@@ -152,8 +153,7 @@ def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal,
     converged_at = jnp.where(newly, jnp.minimum(i, cfg.max_cycles), s.converged_at)
     done = s.done | stop
     velocity = jnp.where(done, 0.0, p.eta) * g_tangent
-    speed = jnp.linalg.norm(velocity)
-    velocity = velocity * jnp.minimum(1.0, p.max_speed_m_s / jnp.maximum(speed, 1e-12))
+    velocity = clip_norm(velocity, p.max_speed_m_s)
     s = ExploreState(i=i, g=g, opt_state=opt_state, phi=phi, c=c, phi_start=s.phi_start, done=done,
                      converged_at=converged_at, updates=s.updates + do_update.astype(jnp.int32))
     return s, velocity

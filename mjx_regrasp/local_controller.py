@@ -31,7 +31,7 @@ from . import kinematics as K
 from .config import ControllerConfig
 from .force_planner import ForcePlan
 from .sensors import Observation
-from .spatial import quat_conj, quat_mul, quat_to_mat
+from .spatial import clip_norm, quat_conj, quat_mul, quat_to_mat, unit
 
 
 class ControllerParams(NamedTuple):
@@ -78,20 +78,16 @@ def init(z0: jax.Array) -> ControllerState:
     )
 
 
-def _unit(v, eps=1e-9):
-    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), eps)
-
-
 def estimate_contacts(
     kin: K.HandKinematics, p: ControllerParams, s: ControllerState, obs: Observation
 ) -> tuple[ControllerState, ContactEstimate]:
     """Filter tactile readings in the fingertip frames; re-express them through FK(q)."""
     r, t = K.distal_frames(kin, obs.joint_pos_rad)
     local = jnp.einsum("fji,fj->fi", r, obs.contact_pos_m - t) - kin.tip_local
-    measured_dir = _unit(local)
+    measured_dir = unit(local)
     alpha = jnp.where(s.started, p.contact_filter_alpha, 1.0)
     upd = obs.in_contact[:, None]
-    local_dir = jnp.where(upd, _unit((1 - alpha) * s.local_dir + alpha * measured_dir), s.local_dir)
+    local_dir = jnp.where(upd, unit((1 - alpha) * s.local_dir + alpha * measured_dir), s.local_dir)
     beta = jnp.where(s.started, p.force_filter_alpha, 1.0)
     force = (1 - beta) * s.force_n + beta * obs.normal_force_n
     started = s.started | jnp.any(obs.in_contact)
@@ -126,8 +122,7 @@ def command(
     if force_on is not None:
         force_term = jnp.where(force_on[:, None], force_term, 0.0)
     dx = p.kp_pos * dp + force_term + dx_extra
-    norm = jnp.linalg.norm(dx, axis=-1, keepdims=True)
-    dx = dx * jnp.minimum(1.0, p.max_step_m / jnp.maximum(norm, 1e-12))
+    dx = clip_norm(dx, p.max_step_m)
     jac = K.actuator_jacobians(kin, obs.joint_pos_rad, est.point_m)
     z = K.clip_ctrl(kin, s.z + K.dls_step(jac, dx, p.ik_damping_m))
     return s._replace(z=z, force_err_prev_n=err)

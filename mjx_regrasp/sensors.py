@@ -19,7 +19,7 @@ import jax.numpy as jnp
 
 from .config import NoiseConfig
 from .scene import Scene, object_pose_palm
-from .spatial import quat_from_rotvec, quat_mul
+from .spatial import quat_from_rotvec, quat_mul, unit
 
 
 class NoiseParams(NamedTuple):
@@ -71,7 +71,7 @@ def observe(scene: Scene, d, key: jax.Array, noise: NoiseParams | NoiseConfig | 
     pos = pos + noise.contact_pos_std_m * jax.random.normal(k_pos, pos.shape)
     force = force + noise.force_std_n * jax.random.normal(k_force, force.shape)
     radial = pos - centres
-    normal = radial / jnp.maximum(jnp.linalg.norm(radial, axis=-1, keepdims=True), 1e-9)
+    normal = unit(radial)
     mask = in_contact[:, None]
     obj_pos, obj_quat = object_pose_palm(scene, d)
     obj_pos = obj_pos + noise.object_pos_std_m * jax.random.normal(k_opos, (3,))

@@ -6,6 +6,17 @@ import jax
 import jax.numpy as jnp
 
 
+def unit(v: jax.Array, eps: float = 1e-9) -> jax.Array:
+    """v / |v| along the last axis (a zero vector stays zero)."""
+    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), eps)
+
+
+def clip_norm(v: jax.Array, limit) -> jax.Array:
+    """v scaled down, along the last axis, to a norm of at most `limit` (a step or speed limit)."""
+    norm = jnp.linalg.norm(v, axis=-1, keepdims=True)
+    return v * jnp.minimum(1.0, limit / jnp.maximum(norm, 1e-12))
+
+
 def quat_to_mat(q: jax.Array) -> jax.Array:
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return jnp.stack(

@@ -81,7 +81,7 @@ def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     """Beyond the paper (gait.reposition): in each visit the relaxed finger lifts off and
     returns to its contact direction at release, so over five gait cycles the fingers stay
     in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
-    noise. (Without it the same episode drops after 7 regrasps at ~39 deg: the fingers ride
+    noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
     round with the object, scripts/gait_drift.py.)"""
     from mjx_regrasp import scene as scene_mod
     from mjx_regrasp.config import load_config

@@ -124,7 +124,7 @@ def test_gait_visits_r_m_f_t_with_s_none_between():
     assert all(int(n) == [3, 2, 1, 0][([3, 2, 1, 0].index(int(a)) + 1) % 4] for a, n in zip(act, nxt))
 
 
-def test_return_step_lifts_travels_one_step_ahead_of_home_and_is_speed_limited(scene):
+def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited(scene):
     """gait.reposition (beyond the paper): the relaxed fingertip's path in RETURN, per cycle."""
     from mjx_regrasp.controller import RETURN_HOVER_M, Controller
 

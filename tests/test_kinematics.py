@@ -130,3 +130,13 @@ def test_dls_step_is_the_damped_pseudo_inverse():
     dz = np.asarray(K.dls_step(jnp.asarray(j), jnp.asarray(dx), mu))
     ref = sum(j[f].T @ np.linalg.solve(j[f] @ j[f].T + mu**2 * np.eye(3), dx[f]) for f in range(4))
     np.testing.assert_allclose(dz, ref, rtol=1e-4, atol=1e-9)
+
+
+def test_unit_and_clip_norm_act_along_the_last_axis():
+    from mjx_regrasp.spatial import clip_norm, unit
+
+    v = jnp.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0], [1e-3, 0.0, 0.0]])
+    np.testing.assert_allclose(unit(v), [[0.6, 0.8, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], atol=1e-6)
+    c = clip_norm(v, 0.5)
+    np.testing.assert_allclose(c[0], [0.3, 0.4, 0.0], atol=1e-6)  # scaled to the limit, same direction
+    np.testing.assert_array_equal(c[1:], v[1:])  # zero and short vectors pass unchanged
