@@ -16,17 +16,14 @@ import platform
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
+
+from mjx_regrasp import episode, mujoco_driver, runtime, scene
+from mjx_regrasp import params as params_mod
+from mjx_regrasp.config import load_config
 
 
 def main(argv=None):
-    from mjx_regrasp import episode, mujoco_driver, scene
-    from mjx_regrasp.cli import enable_compilation_cache
-    from mjx_regrasp.config import load_config
-    from mjx_regrasp.controller import Params
-    from mjx_regrasp.sensors import NoiseParams
-
     p = argparse.ArgumentParser()
     p.add_argument("--impl", nargs="+", default=["jax"])
     p.add_argument("--batch", nargs="+", type=int, default=[8])
@@ -34,24 +31,23 @@ def main(argv=None):
     p.add_argument("--mujoco", action="store_true", help="also time the C MuJoCo driver (one episode)")
     p.add_argument("--out", default="episode_throughput.json")
     a = p.parse_args(argv)
-    enable_compilation_cache()
+    runtime.enable_compilation_cache()
     rows = []
     for impl in a.impl:
         cfg = load_config(overrides=[*a.set, f"sim.impl={impl}"])
-        sc = scene.make_scene(cfg)
-        ep = episode.Episode(sc)
-        fn = ep.run_batch_fn()
-        params, noise = Params.from_config(cfg), NoiseParams.from_config(cfg.noise)
+        p = params_mod.from_config(cfg)
         for b in a.batch:
-            d0 = scene.reset(sc, b)
-            idx = jnp.arange(b)
+            # the program sweeps run: per-episode params, no log brought back
+            prog = runtime.program([cfg], runtime.padded_size(b), with_log=False)
+            ep = prog.episode
+            idx, rows_b = np.arange(b), [0] * b
             t0 = time.perf_counter()
-            final, _ = jax.block_until_ready(fn(d0, idx, params, noise))
+            runtime.execute(prog, idx, params_mod.broadcast(p, b), rows_b)
             compile_s = time.perf_counter() - t0
             t0 = time.perf_counter()
-            final, _ = jax.block_until_ready(fn(d0, idx, params, noise))
+            acc, _ = runtime.execute(prog, idx, params_mod.broadcast(p, b), rows_b)
             run_s = time.perf_counter() - t0
-            m = episode.metrics(final, cfg)
+            m = episode.metrics(acc, cfg)
             steps = b * ep.n_cycles * cfg.sim.substeps
             rows.append({"impl": impl, "batch": b, "cycles": ep.n_cycles, "first_call_s": compile_s, "run_s": run_s,
                          "episodes_per_s": b / run_s, "steps_per_s": steps / run_s,
@@ -61,9 +57,10 @@ def main(argv=None):
         cfg = load_config(overrides=a.set)
         sc = scene.make_scene(cfg)
         ep = episode.Episode(sc)
-        mujoco_driver.run_episode(ep, 0)  # compile the jitted controller
+        p = params_mod.from_config(cfg)
+        mujoco_driver.run_episode(ep, 0, p)  # compile the jitted controller
         t0 = time.perf_counter()
-        final, _ = mujoco_driver.run_episode(ep, 0)
+        final, _ = mujoco_driver.run_episode(ep, 0, p)
         run_s = time.perf_counter() - t0
         m = episode.metrics(final, cfg)
         rows.append({"impl": "c-mujoco (sequential, jitted controller)", "batch": 1, "cycles": ep.n_cycles,

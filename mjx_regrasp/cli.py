@@ -1,34 +1,34 @@
-"""Command line: `mjx-regrasp hold` (batched grasp-and-hold), `mjx-regrasp render`."""
+"""mjx-regrasp: hold | episode | reproduce | sweep | plot | render (`mjx-regrasp CMD -h`).
+
+Every command takes `--set section.key=value` overrides of the config (the sweep command:
+of its base config; the sweep file's own keys, e.g. episodes_per_point, keep their names).
+A bad key or value exits with code 2 and one message naming the key and what is allowed.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
 
-from .config import FINGERS, ConfigError, load_config, to_dict
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
 
-
-def enable_compilation_cache() -> None:
-    """JAX's persistent cache: a second run skips the slow CPU compiles."""
-    import jax
-
-    path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+from . import experiments, figures, rollout, scene
+from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
+from .render import render_scene
+from .runtime import enable_compilation_cache
+from .scene import ModelError
+from .store import fresh_dir, publish
+from .sweep import run_sweep
+from .sweep_spec import load_sweep
 
 
 def _hold(args) -> int:
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-    import pandas as pd
-
-    from . import rollout, scene
-
     cfg = load_config(args.config, args.set)
     h = cfg.hold
     out = Path(args.out) if args.out else None
@@ -78,20 +78,6 @@ def _hold(args) -> int:
     return 0
 
 
-def _fresh_out(path: str) -> Path:
-    out = Path(path)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise ConfigError(f"--out {out} exists and is not empty; choose a new directory")
-    return out
-
-
-def _publish(tmp: Path, out: Path) -> None:
-    """Results appear in `out` only once complete (an interrupted run leaves `out.partial`)."""
-    if out.exists():
-        out.rmdir()  # empty: checked by _fresh_out
-    tmp.replace(out)
-
-
 def _print_summary(doc: dict) -> None:
     mean, counts = doc["mean"], doc["counts"]
     print(f"{counts['episodes']} episodes on {doc['backend']} ({doc['device']}), {doc['wall_s']:.1f} s wall: "
@@ -103,34 +89,29 @@ def _print_summary(doc: dict) -> None:
 
 
 def _episode(args) -> int:
-    from .experiments import run_episodes
-
     cfg = load_config(args.config, args.set)
-    out = _fresh_out(args.out)
+    out = fresh_dir(args.out)
     enable_compilation_cache()
     tmp = out.with_name(out.name + ".partial")
     tmp.mkdir(parents=True, exist_ok=True)
-    doc = run_episodes(cfg, tmp)
-    _publish(tmp, out)
+    doc = experiments.run_episodes(cfg, tmp)
+    publish(tmp, out)
     _print_summary(doc)
     print(f"wrote {out}/metrics.json and plots")
     return 0
 
 
 def _reproduce(args) -> int:
-    from .config import config_from_dict
-    from .experiments import REPRODUCE_DEFAULTS, reproduce
-
     merged = {} if args.config is None else to_dict(load_config(args.config))
-    for sec, vals in REPRODUCE_DEFAULTS[args.figure].items():
+    for sec, vals in experiments.REPRODUCE_DEFAULTS[args.figure].items():
         merged.setdefault(sec, {}).update(vals)
     cfg = config_from_dict(merged, args.set)
-    out = _fresh_out(args.out)
+    out = fresh_dir(args.out)
     enable_compilation_cache()
     tmp = out.with_name(out.name + ".partial")
     tmp.mkdir(parents=True, exist_ok=True)
-    doc = reproduce(args.figure, cfg, tmp)
-    _publish(tmp, out)
+    doc = experiments.reproduce(args.figure, cfg, tmp)
+    publish(tmp, out)
     _print_summary(doc)
     if "fig5_fraction_within_bounds" in doc:
         print(f"  fig5 window (relax R + rotate): {doc['fig5_fraction_within_bounds']:.1%} of episodes within "
@@ -143,35 +124,25 @@ def _reproduce(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweep import load_sweep, run_sweep
-
     spec = load_sweep(args.file, args.set)
     out = Path(args.out)
     if args.coordinator:
-        import jax
-
         jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
     enable_compilation_cache()
     run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
-    import pandas as pd
-
     summary = pd.read_csv(out / "summary.csv")
     cols = [c for c in summary.columns if c in ("point", "n", "held", "dropped", "diverged", "success_rate",
                                                 "success_ci_low", "success_ci_high")]
     axis = [c for c in summary.columns if "." in c and not c.endswith(("_mean", "_ci_low", "_ci_high"))]
     extra = ["position_error_max_m_mean", "orientation_error_max_rad_mean", "rotation_achieved_rad_mean"]
     print(summary[cols[:1] + axis + cols[1:] + [c for c in extra if c in summary]].to_string(index=False))
-    from .plots import plot_sweep
-
-    figs = plot_sweep(out)
+    figs = figures.plot_sweep(out)
     print(f"wrote {out}/episodes.parquet, summary.parquet, summary.csv, manifest.json")
     print(f"figures: {', '.join(str(f) for f in figs)}")
     return 0
 
 
 def _plot(args) -> int:
-    from .plots import plot_sweep, plot_traces
-
     store = Path(args.dir)
     if not (store / "summary.parquet").is_file():
         raise ConfigError(f"{store} is not a finished sweep store (no summary.parquet)")
@@ -182,18 +153,16 @@ def _plot(args) -> int:
         except ValueError:
             raise ConfigError(f"--trace {t!r}: expected POINT:EPISODE, e.g. 0:3") from None
         picks.append((p, e))
-    paths = plot_sweep(store)
+    paths = figures.plot_sweep(store)
     if picks:
         enable_compilation_cache()
-        paths += plot_traces(store, picks)
+        paths += experiments.trace_sweep_episodes(store, picks)
     for p in paths:
         print(f"wrote {p}")
     return 0
 
 
 def _render(args) -> int:
-    from .render import render_scene
-
     cfg = load_config(args.config, args.set)
     path = render_scene(cfg, Path(args.out), width=args.width, height=args.height)
     print(f"wrote {path}")
@@ -231,7 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--num-processes", type=int, default=1)
     sp.add_argument("--process-id", type=int, default=0)
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a sweep-file key, e.g. --set episodes_per_point=8 or base.gait.cycles=2")
+                    help="a config key sets the base config (--set sim.impl=warp, --set gait.cycles=2); "
+                         "a sweep-file key keeps its name (--set episodes_per_point=8, seed, chunk_size)")
     sp.set_defaults(func=_sweep)
     pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes")
     pp.add_argument("dir")
@@ -248,8 +218,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .scene import ModelError
-
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

@@ -3,6 +3,16 @@
 Every numeric range lives here, in each field's metadata (`bounds`), not in comments,
 so a bad value fails with one message naming the key and what is allowed.
 
+Traced fields (`_field(..., traced=True)`) are the one source of truth for what enters the
+compiled episode program as an input array rather than a constant: `params.from_config`
+builds the params pytrees from them and the sweep groups its points by every other key
+(`is_traced`). A traced string field (a choice) enters as its index in `choices`.
+
+Validation is this module's own (about 80 lines over the standard library's dataclasses):
+pydantic dataclasses were considered and not taken, since the messages we want (the dotted
+key, the allowed range), TOML loading, dotted overrides and the traced/static metadata would
+still need code of their own on top, and the package would gain a dependency for no less code.
+
     cfg = load_config("my.toml", overrides=["noise.force_std_n=0.2", "sim.impl='warp'"])
 """
 
@@ -23,8 +33,8 @@ class ConfigError(ValueError):
     """A configuration key is unknown, of the wrong type or out of range."""
 
 
-def _field(default, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None, doc=""):
-    meta = {"bounds": (lo, hi, lo_open, hi_open), "choices": choices, "doc": doc}
+def _field(default, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None, traced=False, doc=""):
+    meta = {"bounds": (lo, hi, lo_open, hi_open), "choices": choices, "traced": traced, "doc": doc}
     if isinstance(default, (list, dict)):
         raise TypeError("mutable defaults are not allowed in frozen configs")
     return dataclasses.field(default=default, metadata=meta)
@@ -153,12 +163,13 @@ class NoiseConfig(_Section):
     """Gaussian sensor noise (the paper: 0.3 cm on contact positions, 0.1 on forces)."""
 
     _key = "noise"
-    contact_pos_std_m: float = _field(0.003, 0.0, 0.05)
-    force_std_n: float = _field(0.1, 0.0, 5.0)
-    object_pos_std_m: float = _field(0.0, 0.0, 0.05)
-    object_rot_std_rad: float = _field(0.0, 0.0, 0.5)
-    joint_angle_std_rad: float = _field(0.0, 0.0, 0.2)
-    touch_threshold_n: float = _field(0.0, 0.0, 1.0, doc="a contact counts when its true normal force exceeds this")
+    contact_pos_std_m: float = _field(0.003, 0.0, 0.05, traced=True)
+    force_std_n: float = _field(0.1, 0.0, 5.0, traced=True)
+    object_pos_std_m: float = _field(0.0, 0.0, 0.05, traced=True)
+    object_rot_std_rad: float = _field(0.0, 0.0, 0.5, traced=True)
+    joint_angle_std_rad: float = _field(0.0, 0.0, 0.2, traced=True)
+    touch_threshold_n: float = _field(0.0, 0.0, 1.0, traced=True,
+                                      doc="a contact counts when its true normal force exceeds this")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,16 +189,17 @@ class ControllerConfig(_Section):
     """Local manipulation controller: force plan, PI force, P position, DLS IK, filters."""
 
     _key = "controller"
-    grip_force_n: float = _field(2.0, 0.1, 5.0, doc="mean planned force of the passive fingers")
-    touch_force_n: float = _field(0.1, 0.0, 1.0, doc="the exploring finger's normal force (paper: 0.1)")
-    kp_pos: float = _field(0.8, 0.0, 1.0, doc="fraction of the eq. 1 displacement commanded per cycle")
-    kf_p: float = _field(1e-3, 0.0, 0.05, doc="m/N on the change of force error (velocity-form PI)")
-    kf_i: float = _field(3e-4, 0.0, 0.01, doc="m/N per cycle on the force error")
-    ik_damping_m: float = _field(0.01, 1e-5, 0.2, doc="DLS damping mu")
-    max_step_m: float = _field(0.002, 1e-5, 0.02, doc="largest Cartesian correction per cycle")
-    contact_filter_alpha: float = _field(0.05, 0.0, 1.0, lo_open=True)
-    force_filter_alpha: float = _field(0.2, 0.0, 1.0, lo_open=True)
-    char_length_m: float = _field(0.03, 0.001, 0.2, doc="grasp-scale length L for G's torque rows and phi_m")
+    grip_force_n: float = _field(2.0, 0.1, 5.0, traced=True, doc="mean planned force of the passive fingers")
+    touch_force_n: float = _field(0.1, 0.0, 1.0, traced=True, doc="the exploring finger's normal force (paper: 0.1)")
+    kp_pos: float = _field(0.8, 0.0, 1.0, traced=True, doc="fraction of the eq. 1 displacement commanded per cycle")
+    kf_p: float = _field(1e-3, 0.0, 0.05, traced=True, doc="m/N on the change of force error (velocity-form PI)")
+    kf_i: float = _field(3e-4, 0.0, 0.01, traced=True, doc="m/N per cycle on the force error")
+    ik_damping_m: float = _field(0.01, 1e-5, 0.2, traced=True, doc="DLS damping mu")
+    max_step_m: float = _field(0.002, 1e-5, 0.02, traced=True, doc="largest Cartesian correction per cycle")
+    contact_filter_alpha: float = _field(0.05, 0.0, 1.0, lo_open=True, traced=True)
+    force_filter_alpha: float = _field(0.2, 0.0, 1.0, lo_open=True, traced=True)
+    char_length_m: float = _field(0.03, 0.001, 0.2, traced=True,
+                                  doc="grasp-scale length L for G's torque rows and phi_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,19 +207,22 @@ class ExplorationConfig(_Section):
     """Algorithm 1 (surface exploration following an estimated gradient)."""
 
     _key = "explore"
-    objective: str = _field("hierarchical", choices=("hierarchical", "superposition", "manipulability", "stability"))
-    stability_threshold: float = _field(0.5, 0.0, 1e6, doc="phi_s (normalised) above which phi_m is followed")
-    superposition_weight: float = _field(0.5, 0.0, 1.0, doc="weight of phi_m in the linear superposition")
-    eta: float = _field(5e-5, 0.0, 1.0, doc="gain: commanded contact speed (m/s) per unit gradient (1/m)")
-    max_speed_m_s: float = _field(0.01, 0.0, 1.0, doc="slide speed limit (the force loop must keep up)")
-    update_every: int = _field(10, 1, 1000, doc="n: control cycles between gradient re-estimates")
-    max_cycles: int = _field(100, 1, 100_000, doc="N_max")
-    grad_init_std: float = _field(15.0, 0.0, 1e4, doc="sigma of the random initial gradient, 1/m (paper: 0.15 per cm)")
-    grad_max: float = _field(100.0, 0.0, 1e6, lo_open=True, doc="norm limit of one raw estimate (1/m)")
-    smoothing: float = _field(0.9, 0.0, 1.0, hi_open=True, doc="lambda of the sliding average")
-    epsilon: float = _field(1.0, 0.0, 1e6, doc="stop when the tangential gradient norm falls below (1/m)")
-    estimator: str = _field("per_axis", choices=("per_axis", "least_squares"))
-    filter: str = _field("paper", choices=("paper", "momentum", "adam"))
+    objective: str = _field("hierarchical", choices=("hierarchical", "superposition", "manipulability", "stability"),
+                            traced=True)
+    stability_threshold: float = _field(0.5, 0.0, 1e6, traced=True,
+                                        doc="phi_s (normalised) above which phi_m is followed")
+    superposition_weight: float = _field(0.5, 0.0, 1.0, traced=True, doc="weight of phi_m in the linear superposition")
+    eta: float = _field(5e-5, 0.0, 1.0, traced=True, doc="gain: commanded contact speed (m/s) per unit gradient (1/m)")
+    max_speed_m_s: float = _field(0.01, 0.0, 1.0, traced=True, doc="slide speed limit (the force loop must keep up)")
+    update_every: int = _field(10, 1, 1000, traced=True, doc="n: control cycles between gradient re-estimates")
+    max_cycles: int = _field(100, 1, 100_000, doc="N_max (sets the schedule: a new compile)")
+    grad_init_std: float = _field(15.0, 0.0, 1e4, traced=True,
+                                  doc="sigma of the random initial gradient, 1/m (paper: 0.15 per cm)")
+    grad_max: float = _field(100.0, 0.0, 1e6, lo_open=True, traced=True, doc="norm limit of one raw estimate (1/m)")
+    smoothing: float = _field(0.9, 0.0, 1.0, hi_open=True, traced=True, doc="lambda of the sliding average")
+    epsilon: float = _field(1.0, 0.0, 1e6, traced=True, doc="stop when the tangential gradient norm falls below (1/m)")
+    estimator: str = _field("per_axis", choices=("per_axis", "least_squares"), doc="a new compile")
+    filter: str = _field("paper", choices=("paper", "momentum", "adam"), doc="optax chain: a new compile")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -345,3 +360,28 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -
     """Defaults, then the TOML file (if any), then the dotted overrides."""
     data = {} if path is None else read_toml(path)
     return config_from_dict(data, overrides)
+
+
+# ----------------------------------------------------------------- traced / static split
+
+
+def sections() -> dict[str, type]:
+    """Config section name -> its dataclass."""
+    hints = typing.get_type_hints(Config)
+    return {f.name: hints[f.name] for f in dataclasses.fields(Config) if not f.name.startswith("_")}
+
+
+def traced_fields(section_cls: type) -> tuple[dataclasses.Field, ...]:
+    """The section's fields marked traced=True, in declaration order."""
+    return tuple(f for f in dataclasses.fields(section_cls) if f.metadata.get("traced"))
+
+
+def is_traced(key: str) -> bool:
+    """Whether the dotted config key enters the episode program as an input array."""
+    section, _, name = key.partition(".")
+    cls = sections().get(section)
+    return cls is not None and any(f.name == name for f in traced_fields(cls))
+
+
+def traced_keys() -> tuple[str, ...]:
+    return tuple(f"{s}.{f.name}" for s, cls in sections().items() for f in traced_fields(cls))

@@ -24,9 +24,11 @@ import numpy as np
 from . import gait
 from . import scene as scene_mod
 from .config import Config
-from .controller import ControlInfo, Controller, ControllerCarry, Params
+from .controller import ControlInfo, Controller, ControllerCarry
+from .observation import Observation
+from .params import Params
 from .scene import Scene
-from .sensors import NoiseParams, Observation, observe, true_contacts
+from .sensors import observe, true_contacts
 from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
 
 
@@ -100,7 +102,7 @@ def _rotation_about_x(q0, q):
 
 
 class Episode:
-    """init/step of one episode; `run` scans it; `run_batch` vmaps and jits it."""
+    """init/step of one episode; `run` scans it (runtime.py vmaps, shards and jits it)."""
 
     def __init__(self, scene: Scene, cfg: Config | None = None):
         self.scene = scene
@@ -111,10 +113,10 @@ class Episode:
         self.n_logs = -(-self.schedule.total // self.log_every)
         self.n_cycles = self.n_logs * self.log_every  # padded: the tail holds the final pose
 
-    def init(self, d0, episode, noise: NoiseParams | None = None, ctrl0: jax.Array | None = None) -> EpisodeState:
+    def init(self, d0, episode, params: Params, ctrl0: jax.Array | None = None) -> EpisodeState:
         """`ctrl0` (14,) overrides the scene's initial servo targets (a batched model's own grasp)."""
         key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
-        obs = observe(self.scene, d0, jax.random.fold_in(key, 0), noise)
+        obs = observe(self.scene, d0, jax.random.fold_in(key, 0), params.noise)
         _, q0 = scene_mod.object_pose_palm(self.scene, d0)
         v = self.schedule.visits
         acc = Accumulators(
@@ -125,15 +127,15 @@ class Episode:
             rotation_achieved_rad=jnp.asarray(0.0),
         )
         z0 = jnp.asarray(self.scene.ctrl0 if ctrl0 is None else ctrl0)
-        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs), acc=acc,
+        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs, params), acc=acc,
                             t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
 
-    def control(self, s: EpisodeState, params: Params | None = None, noise: NoiseParams | None = None):
+    def control(self, s: EpisodeState, params: Params):
         """Sensors and controller: (controller carry, servo targets, info, observation).
 
-        `params` (controller.Params) and `noise` (arrays) override the config's gains,
-        Algorithm 1 settings and noise: sweeps vmap them."""
-        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t), noise)
+        `params` (params.Params: gains, Algorithm 1 settings, noise) are traced arrays:
+        sweeps vmap them."""
+        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t), params.noise)
         t_ctrl = jnp.minimum(s.t, self.schedule.total - 1)
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
         return ctrl, z, info, obs
@@ -150,9 +152,8 @@ class Episode:
         row = self._log_row(s, obs, info, truth)
         return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
 
-    def step(self, s: EpisodeState, params: Params | None = None,
-             noise: NoiseParams | None = None, model=None) -> tuple[EpisodeState, LogRow]:
-        ctrl, z, info, obs = self.control(s, params, noise)
+    def step(self, s: EpisodeState, params: Params, model=None) -> tuple[EpisodeState, LogRow]:
+        ctrl, z, info, obs = self.control(s, params)
         return self.finish(s, self.physics(s, z, model), ctrl, info, obs)
 
     def _truth(self, s: EpisodeState, d, info: ControlInfo) -> _Truth:
@@ -205,8 +206,7 @@ class Episode:
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err,
         )
 
-    def run(self, d0, episode, params: Params | None = None, noise: NoiseParams | None = None,
-            model=None, ctrl0: jax.Array | None = None):
+    def run(self, d0, episode, params: Params, model=None, ctrl0: jax.Array | None = None):
         """Scan the whole episode; returns (final state, decimated log with n_logs rows).
 
         `model` (an mjx.Model, e.g. one episode's slice of a batched model) replaces the
@@ -214,19 +214,12 @@ class Episode:
 
         def block(s, _):
             def inner(ss, _):
-                ss, row = self.step(ss, params, noise, model)
-                return ss, row
+                return self.step(ss, params, model)
 
             s, rows = jax.lax.scan(inner, s, None, length=self.log_every)
             return s, jax.tree.map(lambda x: x[-1], rows)
 
-        s, log = jax.lax.scan(block, self.init(d0, episode, noise, ctrl0), None, length=self.n_logs)
-        return s, log
-
-    def run_batch_fn(self):
-        """jit(vmap(run)) over (data, episode index), with one Params and NoiseParams for the
-        whole batch as inputs (not constants): other gains or noise need no new compile."""
-        return jax.jit(jax.vmap(lambda d, e, p, n: self.run(d, e, p, n), in_axes=(0, 0, None, None)))
+        return jax.lax.scan(block, self.init(d0, episode, params, ctrl0), None, length=self.n_logs)
 
 
 def metrics(final: EpisodeState | Accumulators, cfg: Config) -> dict[str, np.ndarray]:

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import optax
 
 from .config import ExplorationConfig
+from .params import ExploreParams
 from .spatial import clip_norm
 
 ESTIMATORS = ("per_axis", "least_squares")
@@ -48,34 +49,9 @@ def sliding_average(decay: float) -> optax.GradientTransformation:
     return optax.GradientTransformation(init_fn, update_fn)
 
 
-class ExploreParams(NamedTuple):
-    """Numeric settings of Algorithm 1 and of the objective, as arrays (a sweep vmaps them).
-    Structure stays in ExplorationConfig: N_max (the schedule), estimator and filter
-    (sweep.TRACED_EXCEPT lists those keys as the ones that need their own compile)."""
-
-    objective_id: jax.Array  # index into grasp_quality.OBJECTIVES
-    stability_threshold: jax.Array
-    superposition_weight: jax.Array
-    eta: jax.Array
-    max_speed_m_s: jax.Array
-    update_every: jax.Array
-    grad_init_std: jax.Array
-    grad_max: jax.Array
-    smoothing: jax.Array
-    epsilon: jax.Array
-
-    @classmethod
-    def from_config(cls, c: ExplorationConfig) -> ExploreParams:
-        from .grasp_quality import OBJECTIVES
-
-        values = {f: getattr(c, f) for f in cls._fields if f != "objective_id"}
-        return cls(objective_id=jnp.asarray(OBJECTIVES.index(c.objective)),
-                   **{k: jnp.asarray(v) for k, v in values.items()})
-
-
-def gradient_filter(cfg: ExplorationConfig, p: ExploreParams | None = None) -> optax.GradientTransformation:
-    """raw estimate -> smoothed gradient (units 1/m); eta is applied by the caller."""
-    p = ExploreParams.from_config(cfg) if p is None else p
+def gradient_filter(cfg: ExplorationConfig, p: ExploreParams) -> optax.GradientTransformation:
+    """raw estimate -> smoothed gradient (units 1/m); eta is applied by the caller. `cfg`
+    gives the structure (filter), `p` the traced numbers."""
     clip = optax.clip_by_global_norm(p.grad_max)
     if cfg.filter == "paper":
         return optax.chain(clip, sliding_average(p.smoothing))
@@ -109,8 +85,7 @@ class ExploreState(NamedTuple):
     updates: jax.Array  # number of gradient re-estimates
 
 
-def init(cfg: ExplorationConfig, key: jax.Array, phi0, c0, p: ExploreParams | None = None) -> ExploreState:
-    p = ExploreParams.from_config(cfg) if p is None else p
+def init(cfg: ExplorationConfig, p: ExploreParams, key: jax.Array, phi0, c0) -> ExploreState:
     g0 = p.grad_init_std * jax.random.normal(key, (3,))
     tx = gradient_filter(cfg, p)
     opt_state = tx.init(g0)
@@ -131,10 +106,9 @@ def estimate_gradient(estimator_id, dphi, dc_c: jax.Array) -> jax.Array:
     return jnp.where(estimator_id == 0, per_axis, ls)
 
 
-def step(cfg: ExplorationConfig, s: ExploreState, phi_now, c_now, normal,
-         p: ExploreParams | None = None) -> tuple[ExploreState, jax.Array]:
+def step(cfg: ExplorationConfig, p: ExploreParams, s: ExploreState, phi_now, c_now,
+         normal) -> tuple[ExploreState, jax.Array]:
     """One control cycle; returns the new state and the commanded contact velocity (m/s)."""
-    p = ExploreParams.from_config(cfg) if p is None else p
     tx = gradient_filter(cfg, p)
     i = s.i + 1
     r_cr = contact_frame(normal)  # contact -> palm

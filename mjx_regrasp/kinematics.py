@@ -1,6 +1,7 @@
 """The hand's own kinematic model, as a robot controller has it: no object, no mjx.Data.
 
-Built once from the hand-only MJCF (`models/shadow_e3m5_right.xml`) and then pure JAX:
+Built once from the hand-only MJCF (`hand_model.from_mj_model`) and then pure JAX (this
+module does not import mujoco):
 fingertip forward kinematics from measured joint angles, contact-point position
 Jacobians per finger, and a damped-least-squares IK step in actuator coordinates.
 
@@ -16,11 +17,10 @@ q = E z, the Jacobian in actuator coordinates is J E.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
 from .config import FINGERS
@@ -69,67 +69,6 @@ class HandKinematics:
     act_mask: jax.Array  # (4, 14) which actuators belong to each finger
 
 
-def from_mj_model(m: mujoco.MjModel) -> HandKinematics:
-    """Extract the chains from a compiled model of the hand (the object is not read)."""
-    palm = m.body(PALM_BODY).id
-    nf, c = len(FINGERS), MAX_CHAIN
-    body_pos = np.zeros((nf, c, 3))
-    body_rot = np.tile(np.eye(3), (nf, c, 1, 1))
-    joint_axis = np.zeros((nf, c, 3))
-    joint_pos = np.zeros((nf, c, 3))
-    joint_index = np.full((nf, c), len(HAND_JOINTS), dtype=np.int32)
-    tip_local = np.zeros((nf, 3))
-    tip_radius = np.zeros(nf)
-    for i, f in enumerate(FINGERS):
-        chain = []
-        b = m.site(f"{f}_tip_centre").bodyid[0]
-        while b != palm:
-            if b == 0:
-                raise ValueError(f"finger {f} is not attached to the palm body")
-            chain.append(b)
-            b = m.body_parentid[b]
-        chain.reverse()
-        if len(chain) != len(FINGER_JOINTS[f]):
-            raise ValueError(f"finger {f}: expected {len(FINGER_JOINTS[f])} bodies, found {len(chain)}")
-        for k, (body, jname) in enumerate(zip(chain, FINGER_JOINTS[f])):
-            j = m.joint(jname)
-            if j.bodyid[0] != body or m.body_jntnum[body] != 1 or j.type[0] != mujoco.mjtJoint.mjJNT_HINGE:
-                raise ValueError(f"joint {jname} must be the only hinge of its body")
-            body_pos[i, k] = m.body_pos[body]
-            mat = np.zeros(9)
-            mujoco.mju_quat2Mat(mat, m.body_quat[body])
-            body_rot[i, k] = mat.reshape(3, 3)
-            joint_axis[i, k] = m.jnt_axis[j.id]
-            joint_pos[i, k] = m.jnt_pos[j.id]
-            joint_index[i, k] = HAND_JOINTS.index(jname)
-        site = m.site(f"{f}_tip_centre")
-        tip_local[i] = site.pos
-        tip_radius[i] = m.geom_size[m.geom(f"{f}_tip").id, 0]
-    lower = np.array([m.joint(j).range[0] for j in HAND_JOINTS])
-    upper = np.array([m.joint(j).range[1] for j in HAND_JOINTS])
-    coupling = np.zeros((len(HAND_JOINTS), len(HAND_ACTUATORS)))
-    act_mask = np.zeros((nf, len(HAND_ACTUATORS)), dtype=bool)
-    for f_i, f in enumerate(FINGERS):
-        for a in FINGER_ACTUATORS[f]:
-            ai = HAND_ACTUATORS.index(a)
-            act_mask[f_i, ai] = True
-            if a.endswith("J0"):  # tendon J1 + J2, J1 = J2
-                for jn in (a[2:4] + "J1", a[2:4] + "J2"):
-                    coupling[HAND_JOINTS.index(jn), ai] = 0.5
-            else:
-                coupling[HAND_JOINTS.index(a[2:]), ai] = 1.0
-    ctrl_lower = np.array([m.actuator(a).ctrlrange[0] for a in HAND_ACTUATORS])
-    ctrl_upper = np.array([m.actuator(a).ctrlrange[1] for a in HAND_ACTUATORS])
-    as_j = lambda x: jnp.asarray(x)  # noqa: E731
-    return HandKinematics(
-        body_pos=as_j(body_pos), body_rot=as_j(body_rot), joint_axis=as_j(joint_axis),
-        joint_pos=as_j(joint_pos), joint_index=jnp.asarray(joint_index), tip_local=as_j(tip_local),
-        tip_radius_m=as_j(tip_radius), joint_lower=as_j(lower), joint_upper=as_j(upper),
-        coupling=as_j(coupling), ctrl_lower=as_j(ctrl_lower), ctrl_upper=as_j(ctrl_upper),
-        act_mask=jnp.asarray(act_mask),
-    )
-
-
 def _chain_angles(kin: HandKinematics, q: jax.Array) -> jax.Array:
     return jnp.concatenate([q, jnp.zeros((1,), q.dtype)])[kin.joint_index]  # (4, C)
 
@@ -165,26 +104,49 @@ def contact_points(kin: HandKinematics, q: jax.Array, normals: jax.Array) -> jax
     return tip_centres(kin, q) + kin.tip_radius_m[:, None] * normals
 
 
+class HandState(NamedTuple):
+    """The hand at one set of joint angles: computed once per control cycle and shared by
+    the contact estimate, the grasp quality and the IK."""
+
+    q: jax.Array  # (17,) joint angles, rad
+    rot: jax.Array  # (4, 3, 3) distal body orientations, palm frame
+    origin: jax.Array  # (4, 3) distal body origins, palm frame, m
+    centres: jax.Array  # (4, 3) fingertip sphere centres, palm frame, m
+
+
+def hand_state(kin: HandKinematics, q: jax.Array) -> HandState:
+    r, t = distal_frames(kin, q)
+    return HandState(q=q, rot=r, origin=t, centres=t + jnp.einsum("fij,fj->fi", r, kin.tip_local))
+
+
+def _point_jacobians(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
+    local = jnp.einsum("fji,fj->fi", hs.rot, points - hs.origin)
+
+    def pos(qq):
+        r, t = distal_frames(kin, qq)
+        return t + jnp.einsum("fij,fj->fi", r, local)
+
+    return jax.jacfwd(pos)(hs.q)
+
+
 def point_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:
     """Position Jacobians (4, 3, 17) of points rigidly attached to each distal body.
 
     `points` (4, 3) are in the palm frame at joint angles q (e.g. the sensed contacts);
     each finger's block is non-zero only in that finger's joints.
     """
-    r0, t0 = distal_frames(kin, q)
-    local = jnp.einsum("fji,fj->fi", r0, points - t0)
+    return _point_jacobians(kin, hand_state(kin, q), points)
 
-    def pos(qq):
-        r, t = distal_frames(kin, qq)
-        return t + jnp.einsum("fij,fj->fi", r, local)
 
-    return jax.jacfwd(pos)(q)
+def jacobians_at(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
+    """Jacobians (4, 3, 14) in actuator coordinates of `points` (4, 3) on the distal bodies
+    at the state's joint angles, masked to each finger's actuators."""
+    return (_point_jacobians(kin, hs, points) @ kin.coupling) * kin.act_mask[:, None, :]
 
 
 def actuator_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:
     """Jacobians (4, 3, 14) in actuator coordinates, masked to each finger's actuators."""
-    j = point_jacobians(kin, q, points) @ kin.coupling
-    return j * kin.act_mask[:, None, :]
+    return jacobians_at(kin, hand_state(kin, q), points)
 
 
 def finger_jacobian(kin: HandKinematics, q: jax.Array, finger: str, point: jax.Array) -> jax.Array:
@@ -241,11 +203,3 @@ def solve_tip_positions(
         return clip_ctrl(kin, z + 0.5 * dls_step(jac, targets - centres, damping_m))
 
     return jax.lax.fori_loop(0, iterations, body, clip_ctrl(kin, z0))
-
-
-def hand_joint_qpos_adr(m: mujoco.MjModel, names: Sequence[str] = HAND_JOINTS) -> np.ndarray:
-    return np.array([m.joint(j).qposadr[0] for j in names])
-
-
-def hand_actuator_ids(m: mujoco.MjModel, names: Sequence[str] = HAND_ACTUATORS) -> np.ndarray:
-    return np.array([m.actuator(a).id for a in names])

@@ -28,29 +28,10 @@ import jax
 import jax.numpy as jnp
 
 from . import kinematics as K
-from .config import ControllerConfig
 from .force_planner import ForcePlan
-from .sensors import Observation
+from .observation import Observation
+from .params import ControllerParams
 from .spatial import clip_norm, quat_conj, quat_mul, quat_to_mat, unit
-
-
-class ControllerParams(NamedTuple):
-    """Numeric gains as arrays (traceable: a sweep can vmap over them)."""
-
-    grip_force_n: jax.Array
-    touch_force_n: jax.Array
-    kp_pos: jax.Array
-    kf_p: jax.Array
-    kf_i: jax.Array
-    ik_damping_m: jax.Array
-    max_step_m: jax.Array
-    contact_filter_alpha: jax.Array
-    force_filter_alpha: jax.Array
-    char_length_m: jax.Array
-
-    @classmethod
-    def from_config(cls, c: ControllerConfig) -> ControllerParams:
-        return cls(*(jnp.asarray(getattr(c, f)) for f in cls._fields))
 
 
 class ContactEstimate(NamedTuple):
@@ -79,10 +60,11 @@ def init(z0: jax.Array) -> ControllerState:
 
 
 def estimate_contacts(
-    kin: K.HandKinematics, p: ControllerParams, s: ControllerState, obs: Observation
+    kin: K.HandKinematics, p: ControllerParams, s: ControllerState, obs: Observation, hand: K.HandState
 ) -> tuple[ControllerState, ContactEstimate]:
-    """Filter tactile readings in the fingertip frames; re-express them through FK(q)."""
-    r, t = K.distal_frames(kin, obs.joint_pos_rad)
+    """Filter tactile readings in the fingertip frames; re-express them through FK(q)
+    (`hand`: the hand at the measured joint angles)."""
+    r, t = hand.rot, hand.origin
     local = jnp.einsum("fji,fj->fi", r, obs.contact_pos_m - t) - kin.tip_local
     measured_dir = unit(local)
     alpha = jnp.where(s.started, p.contact_filter_alpha, 1.0)
@@ -108,21 +90,21 @@ def command(
     kin: K.HandKinematics,
     p: ControllerParams,
     s: ControllerState,
-    obs: Observation,
+    hand: K.HandState,
     est: ContactEstimate,
     fplan: ForcePlan,
     dp: jax.Array,
     dx_extra: jax.Array,
-    force_on: jax.Array | None = None,
+    force_on: jax.Array,
 ) -> ControllerState:
-    """Composite position/force correction -> IK -> new servo targets. `force_on` (4,)
-    switches a finger's force loop off (a finger in free flight has no force to track)."""
+    """Composite position/force correction -> IK (at the estimated contacts) -> new servo
+    targets. `force_on` (4,) switches a finger's force loop off (a finger in free flight
+    has no force to track)."""
     err = fplan.magnitude_n - est.force_n
     force_term = (p.kf_p * (err - s.force_err_prev_n) + p.kf_i * err)[:, None] * fplan.direction
-    if force_on is not None:
-        force_term = jnp.where(force_on[:, None], force_term, 0.0)
+    force_term = jnp.where(force_on[:, None], force_term, 0.0)
     dx = p.kp_pos * dp + force_term + dx_extra
     dx = clip_norm(dx, p.max_step_m)
-    jac = K.actuator_jacobians(kin, obs.joint_pos_rad, est.point_m)
+    jac = K.jacobians_at(kin, hand, est.point_m)
     z = K.clip_ctrl(kin, s.z + K.dls_step(jac, dx, p.ik_damping_m))
     return s._replace(z=z, force_err_prev_n=err)

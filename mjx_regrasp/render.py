@@ -4,16 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import mujoco
+from matplotlib import image
+
+from . import scene
 from .config import Config
 
 
 def render_scene(cfg: Config, out: Path, width: int = 960, height: int = 720, camera: str = "overview") -> Path:
     """Render the initial grasp (C MuJoCo state) to a PNG; returns the path."""
-    import mujoco
-    from matplotlib import image
-
-    from . import scene
-
     sc = scene.make_scene(cfg)
     d = scene.mj_reset(sc)
     m = sc.mj_model

@@ -14,13 +14,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from . import params as params_mod
 from . import scene as scene_mod
+from .episode import episode_key
+from .observation import Observation
 from .scene import Scene
-from .sensors import Observation, observe, true_contacts
-
-
-def episode_key(seed: int, episode: jax.Array) -> jax.Array:
-    return jax.random.fold_in(jax.random.PRNGKey(seed), episode)
+from .sensors import observe, true_contacts
 
 
 class HoldTrace(NamedTuple):
@@ -33,6 +32,7 @@ class HoldTrace(NamedTuple):
 def hold_rollout(scene: Scene, d0, episode: jax.Array, fixed_cycles: int, hold_cycles: int, seed: int) -> HoldTrace:
     """One episode (vmap it over `episode` and `d0` for a batch)."""
     key = episode_key(seed, episode)
+    noise = params_mod.section_from_config(scene.cfg.noise)
     z = jnp.asarray(scene.ctrl0)
     n = fixed_cycles + hold_cycles
 
@@ -40,7 +40,7 @@ def hold_rollout(scene: Scene, d0, episode: jax.Array, fixed_cycles: int, hold_c
         fixed = t < fixed_cycles
         d = scene_mod.set_object_fixed(scene, d, fixed)
         d = scene_mod.step(scene, d, z)
-        obs = observe(scene, d, jax.random.fold_in(key, t))
+        obs = observe(scene, d, jax.random.fold_in(key, t), noise)
         _, force, _, _ = true_contacts(scene, d)
         pos, _ = scene_mod.object_pose_palm(scene, d)
         return d, HoldTrace(obs=obs, true_force_n=force, object_pos_m=pos, fixed=fixed)

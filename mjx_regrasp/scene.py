@@ -7,6 +7,7 @@ welded in place; `set_object_fixed` switches the weld inside a jitted rollout;
 `step` runs the physics substeps of one control cycle under `lax.scan`.
 
 Only this module and `sensors` touch `mjx.Data`; the controller sees Observations.
+Batched model variants (object and grasp values per episode) are in `models`.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 from pathlib import Path
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -22,8 +22,9 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from . import kinematics
+from . import hand_model, kinematics
 from .config import FINGERS, Config, ConfigError
+from .spatial import quat_mul
 
 SCENE_FILE = "scene.xml"
 HAND_FILE = "shadow_e3m5_right.xml"
@@ -133,9 +134,9 @@ def make_index(m: mujoco.MjModel) -> SceneIndex:
         touch.append(s.adr[0])
     palm_pos, palm_rot = palm_pose(m)
     return SceneIndex(
-        hand_qpos=kinematics.hand_joint_qpos_adr(m),
+        hand_qpos=hand_model.hand_joint_qpos_adr(m),
         hand_dof=np.array([m.joint(j).dofadr[0] for j in kinematics.HAND_JOINTS]),
-        actuators=kinematics.hand_actuator_ids(m),
+        actuators=hand_model.hand_actuator_ids(m),
         object_body=int(obj.id),
         object_qpos=m.jnt_qposadr[jnt] + np.arange(7),
         object_dof=m.jnt_dofadr[jnt] + np.arange(6),
@@ -241,7 +242,7 @@ def make_scene(cfg: Config, path: Path | None = None) -> Scene:
     _check_impl(cfg.sim.impl)
     m = build_mj_model(cfg, path)
     index = make_index(m)
-    kin = kinematics.from_mj_model(build_hand_model() if path is None else m)
+    kin = hand_model.from_mj_model(build_hand_model() if path is None else m)
     z_touch, z_press = solve_grasp(cfg, kin)
     qpos0 = m.qpos0.copy()
     qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(z_touch)))
@@ -290,69 +291,6 @@ def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
     return jax.jit(jax.vmap(one))(jnp.arange(n))
 
 
-# leaves of mjx.Model's static part that may differ between our compiled variants without
-# changing any computation: the hfield bounding radii (the scene has no height fields)
-_HFIELD_STATIC = "geom_rbound_hfield"
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class ModelStack:
-    """Several compiled variants of one scene (object radius, mass, friction, start pose...)
-    as a template mjx.Model plus the leaves that differ, stacked on a leading point axis.
-    `select(points)` gathers per-episode leaves; `build(leaves)` (traceable, under vmap)
-    puts one episode's leaves into the template. Same structure is checked, not assumed."""
-
-    template: mjx.Model
-    treedef: Any
-    varying: tuple[int, ...]  # indices of differing leaves in tree_flatten(template)
-    values: tuple[jax.Array, ...]  # per varying leaf: (P, ...) over the points
-    qpos0: jax.Array  # (P, nq)
-    ctrl0: jax.Array  # (P, 14)
-
-    def select(self, points) -> tuple[tuple[jax.Array, ...], jax.Array, jax.Array]:
-        idx = jnp.asarray(points)
-        return tuple(v[idx] for v in self.values), self.qpos0[idx], self.ctrl0[idx]
-
-    def build(self, leaves: tuple[jax.Array, ...]) -> mjx.Model:
-        flat = list(jax.tree_util.tree_flatten(self.template)[0])
-        for i, leaf in zip(self.varying, leaves):
-            flat[i] = leaf
-        return jax.tree_util.tree_unflatten(self.treedef, flat)
-
-
-def stack_models(scenes: list[Scene]) -> ModelStack:
-    """Stack the models of scenes compiled from one file with different numeric fields.
-
-    Raises ModelError if they differ in structure (sizes, static fields, impl): such
-    variants cannot share one compiled program."""
-    if not scenes:
-        raise ValueError("stack_models: no scenes")
-    base = scenes[0]
-    if base.cfg.sim.impl != "jax":
-        raise ModelError(f"batched model fields need sim.impl='jax', got {base.cfg.sim.impl!r}")
-    models = []
-    for sc in scenes:
-        model = sc.model
-        impl = getattr(model, "_impl", None)
-        if impl is not None and hasattr(impl, _HFIELD_STATIC) and sc.mj_model.nhfield == 0:
-            model = model.replace(_impl=impl.replace(**{_HFIELD_STATIC: getattr(base.model._impl, _HFIELD_STATIC)}))
-        models.append(model)
-    leaves0, treedef = jax.tree_util.tree_flatten(models[0])
-    flats = []
-    for sc, model in zip(scenes, models):
-        leaves, td = jax.tree_util.tree_flatten(model)
-        if td != treedef or any(np.shape(a) != np.shape(b) for a, b in zip(leaves, leaves0)):
-            raise ModelError(f"model variant {sc.cfg.object} / {sc.cfg.grasp} differs in structure from the first; "
-                             "it cannot be batched with it")
-        flats.append(leaves)
-    varying = tuple(i for i, leaf in enumerate(leaves0)
-                    if any(not np.array_equal(np.asarray(f[i]), np.asarray(leaf)) for f in flats[1:]))
-    values = tuple(jnp.stack([jnp.asarray(f[i]) for f in flats]) for i in varying)
-    return ModelStack(template=models[0], treedef=treedef, varying=varying, values=values,
-                      qpos0=jnp.asarray(np.stack([sc.qpos0 for sc in scenes])),
-                      ctrl0=jnp.asarray(np.stack([sc.ctrl0 for sc in scenes])))
-
-
 def set_object_fixed(scene: Scene, d: mjx.Data, fixed) -> mjx.Data:
     """Switch the weld that holds the object in the world (traceable `fixed`)."""
     return d.replace(eq_active=d.eq_active.at[..., scene.index.hold_weld].set(fixed))
@@ -380,8 +318,6 @@ def step(scene: Scene, d: mjx.Data, z: jax.Array, model: mjx.Model | None = None
 
 def object_pose_palm(scene: Scene, d: mjx.Data) -> tuple[jax.Array, jax.Array]:
     """True object position (3,) and quaternion (4,) in the palm frame (no noise)."""
-    from .spatial import quat_mul
-
     idx = scene.index
     rot = jnp.asarray(idx.palm_rot.T)
     pos = rot @ (d.xpos[idx.object_body] - jnp.asarray(idx.palm_pos))

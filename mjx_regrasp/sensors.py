@@ -12,39 +12,13 @@ zero, as a real sensor's does), so its mean and sigma stay as configured.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
-from .config import NoiseConfig
+from .observation import Observation
+from .params import NoiseParams
 from .scene import Scene, object_pose_palm
 from .spatial import quat_from_rotvec, quat_mul, unit
-
-
-class NoiseParams(NamedTuple):
-    """Noise standard deviations as arrays: traceable, so sweeps can vmap over them."""
-
-    contact_pos_std_m: jax.Array
-    force_std_n: jax.Array
-    object_pos_std_m: jax.Array
-    object_rot_std_rad: jax.Array
-    joint_angle_std_rad: jax.Array
-    touch_threshold_n: jax.Array
-
-    @classmethod
-    def from_config(cls, noise: NoiseConfig) -> NoiseParams:
-        return cls(*(jnp.asarray(getattr(noise, f)) for f in cls._fields))
-
-
-class Observation(NamedTuple):
-    in_contact: jax.Array  # (4,) bool
-    contact_pos_m: jax.Array  # (4, 3) palm frame
-    contact_normal: jax.Array  # (4, 3) unit, tip centre -> contact point, palm frame
-    normal_force_n: jax.Array  # (4,)
-    object_pos_m: jax.Array  # (3,) palm frame
-    object_quat: jax.Array  # (4,) palm frame, w x y z
-    joint_pos_rad: jax.Array  # (17,) kinematics.HAND_JOINTS order
 
 
 def true_contacts(scene: Scene, d) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
@@ -61,10 +35,8 @@ def true_contacts(scene: Scene, d) -> tuple[jax.Array, jax.Array, jax.Array, jax
     return found, force, pos, centres
 
 
-def observe(scene: Scene, d, key: jax.Array, noise: NoiseParams | NoiseConfig | None = None) -> Observation:
-    noise = scene.cfg.noise if noise is None else noise
-    if isinstance(noise, NoiseConfig):
-        noise = NoiseParams.from_config(noise)
+def observe(scene: Scene, d, key: jax.Array, noise: NoiseParams) -> Observation:
+    """The readings of one physics state; `noise` (params.NoiseParams) are traced arrays."""
     found, force, pos, centres = true_contacts(scene, d)
     in_contact = found & (force > noise.touch_threshold_n)
     k_pos, k_force, k_opos, k_orot, k_joint = jax.random.split(key, 5)

@@ -20,16 +20,14 @@ from __future__ import annotations
 
 import argparse
 
-import jax
-import jax.numpy as jnp
-import mujoco
 import numpy as np
 
 from mjx_regrasp import episode as episode_mod
+from mjx_regrasp import params
 from mjx_regrasp import scene as scene_mod
-from mjx_regrasp.cli import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
-from mjx_regrasp.mujoco_driver import MjView
+from mjx_regrasp.mujoco_driver import MjView, run_episode
+from mjx_regrasp.runtime import enable_compilation_cache
 from mjx_regrasp.sensors import true_contacts
 
 
@@ -51,13 +49,11 @@ def main(argv=None):
         m.opt.impratio = a.impratio
     if a.noslip is not None:
         m.opt.noslip_iterations = a.noslip
-    sch, md = ep.schedule, scene_mod.mj_reset(sc)
-    s = jax.jit(ep.init)(MjView.of(md), jnp.asarray(0))
-    control, finish = jax.jit(ep.control), jax.jit(ep.finish)
+    sch = ep.schedule
     lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
     mask = np.asarray(sc.kin.act_mask)
 
-    def report(tag):
+    def report(tag, s, md):
         view = MjView.of(md)
         pos, _ = scene_mod.object_pose_palm(sc, view)
         _, force, cpos, _ = true_contacts(sc, view)
@@ -71,22 +67,20 @@ def main(argv=None):
                                           for f in range(4)), flush=True)
 
     print("per finger: plane/elev angle (deg), true normal force")
-    for t in range(ep.n_cycles):
-        ctrl, z, info, obs = control(s)
-        md.ctrl[sc.index.actuators] = np.asarray(z)
-        md.eq_active[sc.index.hold_weld] = int(t < sch.fixed)
-        for _ in range(cfg.sim.substeps):
-            mujoco.mj_step(m, md)
-        s, _ = finish(s, MjView.of(md), ctrl, info, obs)
+
+    def on_cycle(t, state, data):
         u = t - sch.fixed - sch.settle
         if u == -1:
-            report("start")
+            report("start", state, data)
         elif u >= 0 and u % sch.visit_len == sch.visit_len - 1 and u < sch.visits * sch.visit_len:
             v = u // sch.visit_len
-            report(f"v{v} {FINGERS[sch.order[v % len(sch.order)]]}")
-        if bool(s.acc.dropped):
-            report("DROPPED")
-            break
+            report(f"v{v} {FINGERS[sch.order[v % len(sch.order)]]}", state, data)
+        if bool(state.acc.dropped):
+            report("DROPPED", state, data)
+            return True
+        return False
+
+    s, _ = run_episode(ep, 0, params.from_config(cfg), model=m, on_cycle=on_cycle)
     print(f"dropped={bool(s.acc.dropped)} rotation={np.degrees(float(s.acc.rotation_achieved_rad)):.1f} deg "
           f"regrasps={int(s.acc.regrasps_completed)}")
 

@@ -1,0 +1,26 @@
+"""What the controller may know of the world each cycle: the readings of real sensors.
+
+This module imports JAX alone: the controller side of the package (kinematics, grasp
+quality, force planner, local controller, exploration, gait, reposition, controller)
+depends on it, never on the simulator (tests/test_architecture.py checks that importing
+the controller does not load mujoco).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+
+
+class Observation(NamedTuple):
+    """Per fingertip in FINGERS order (T, F, M, R), palm frame; with no contact a finger
+    reports zeros (position, normal, force) and in_contact False."""
+
+    in_contact: jax.Array  # (4,) bool
+    contact_pos_m: jax.Array  # (4, 3) tactile array
+    contact_normal: jax.Array  # (4, 3) unit, tip centre -> contact point
+    normal_force_n: jax.Array  # (4,) scalar normal force
+    object_pos_m: jax.Array  # (3,) visual tracking
+    object_quat: jax.Array  # (4,) visual tracking, w x y z
+    joint_pos_rad: jax.Array  # (17,) encoders, kinematics.HAND_JOINTS order

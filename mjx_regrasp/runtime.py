@@ -1,0 +1,157 @@
+"""The one place that turns an Episode into a compiled batch program: jit(vmap(run)) with
+the episode axis sharded over the devices, per-episode traced params, per-episode model
+variants (impl 'jax'), and a cache of compiled programs for notebooks and sweeps.
+
+    prog = runtime.program(variant_cfgs, padded=64, with_log=False, programs=cache)
+    acc, log = runtime.execute(prog, episodes, params_rows, variant_rows)
+
+Used by `experiments.run_batch`, `sweep.run_sweep` and the benchmark alike, so they time and
+run the same program. JAX's persistent compilation cache (`enable_compilation_cache`) saves
+the compile across processes; within one process a second lowering of the same function
+names its private functions differently and gets another cache key, so `programs` (a dict
+kept by the caller) holds compiled programs by `program_key`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from . import scene as scene_mod
+from .config import Config, ConfigError, is_traced, to_dict
+from .episode import Episode
+from .models import stack_models
+from .params import Params
+
+
+def enable_compilation_cache() -> None:
+    """JAX's persistent cache (MJX_REGRASP_JAX_CACHE, default ~/.cache/mjx_regrasp/jax):
+    a second run skips the slow CPU compiles."""
+    path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def episode_sharding(impl: str) -> NamedSharding | None:
+    """Shard the episode (leading) axis over every device: one Mesh axis, NamedSharding
+    under jit (not pmap). None on a single device. Multi-host: call
+    jax.distributed.initialize() first and jax.devices() spans all hosts."""
+    devices = jax.devices()
+    if len(devices) == 1:
+        return None
+    if impl == "warp":
+        raise ConfigError("sim.impl='warp' runs on one device per process here; run one process per GPU")
+    return NamedSharding(Mesh(np.array(devices), ("episodes",)), PartitionSpec("episodes"))
+
+
+def padded_size(n: int, n_devices: int | None = None) -> int:
+    """n rounded up to a multiple of the device count (every device gets as many episodes)."""
+    d = len(jax.devices()) if n_devices is None else n_devices
+    return -(-max(n, 1) // d) * d
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def static_values(cfg: Config) -> dict[str, Any]:
+    """Every config value compiled into the episode program (all but the traced ones)."""
+    return {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
+
+
+def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: int | None = None) -> str:
+    """What a compiled program depends on: the non-traced config of every model variant in
+    order (the first one's sim, gait, episode... are the group's), the batch shape, whether
+    it returns the log, and the device count."""
+    return json.dumps({"variants": [static_values(c) for c in variants], "padded": padded, "log": with_log,
+                       "devices": len(jax.devices()) if n_devices is None else n_devices}, sort_keys=True)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Program:
+    """fn(episodes (P,), params (P, ...), *inputs(variant_rows)) -> (accumulators, log or None)."""
+
+    cfg: Config  # the group's static config (the first variant's)
+    episode: Episode
+    padded: int
+    with_log: bool
+    fn: Callable
+    inputs: Callable[[list[int]], tuple]
+
+
+def build_program(variants: list[Config], padded: int, with_log: bool) -> Program:
+    """Compile-ready program for model variants of one static config.
+
+    jax: every variant (object/grasp values) is compiled by MuJoCo and stacked; each episode
+    builds its initial grasp from its own model. warp: one model (variants are grouped)."""
+    cfg = variants[0]
+    shard = episode_sharding(cfg.sim.impl)
+    put = (lambda x: x) if shard is None else (lambda x: jax.device_put(x, shard))
+    keep = (lambda s, log: (s.acc, log)) if with_log else (lambda s, log: (s.acc, None))
+    if cfg.sim.impl != "jax":
+        if len(variants) > 1:
+            raise ConfigError(f"sim.impl={cfg.sim.impl!r}: model variants cannot share one program")
+        sc = scene_mod.make_scene(cfg)
+        ep = Episode(sc, cfg)
+
+        def run_one(e, p, d):
+            return keep(*ep.run(d, e, p))
+
+        d0 = put(scene_mod.reset(sc, padded))
+        fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+        return Program(cfg, ep, padded, with_log, fn, lambda _rows: (d0,))
+    scenes = [scene_mod.make_scene(c) for c in variants]
+    models = stack_models(scenes)
+    sc = scenes[0]
+    ep = Episode(sc, cfg)  # the controller and schedule do not depend on model keys
+
+    def run_one(e, p, leaves, qpos0, ctrl0):
+        model = models.build(leaves)
+        d = scene_mod.initial_data(sc, model, qpos0, ctrl0)
+        return keep(*ep.run(d, e, p, model=model, ctrl0=ctrl0))
+
+    fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+    return Program(cfg, ep, padded, with_log, fn, lambda rows: put(models.select(rows)))
+
+
+def program(variants: list[Config], padded: int, with_log: bool, programs: dict | None = None) -> Program:
+    """programs[key] if a program with the same key was built before, else a new one (kept
+    in `programs` when it is a dict)."""
+    key = program_key(variants, padded, with_log)
+    prog = None if programs is None else programs.get(key)
+    if prog is None:
+        prog = build_program(variants, padded, with_log)
+        if programs is not None:
+            programs[key] = prog
+    return prog
+
+
+def execute(prog: Program, episodes, params: Params, variant_rows: list[int]):
+    """Run up to `prog.padded` episodes: indices (n,), params with leading axis n, the model
+    variant of each. Pads to the program's shape (repeating the last episode) and trims
+    back; returns (accumulators, log or None) as numpy-backed arrays of n rows."""
+    episodes = np.asarray(episodes)
+    n = len(episodes)
+    if not 0 < n <= prog.padded:
+        raise ValueError(f"execute: {n} episodes for a program of {prog.padded}")
+    pad = np.concatenate([np.arange(n), np.full(prog.padded - n, n - 1)]).astype(int)
+    rows = [variant_rows[i] for i in pad]
+    p = jax.tree.map(lambda a: jnp.asarray(a)[pad], params)
+    out = prog.fn(jnp.asarray(episodes[pad]), p, *prog.inputs(rows))
+    if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
+        out = multihost_utils.process_allgather(out, tiled=True)
+    out = jax.block_until_ready(out)
+    return jax.tree.map(lambda a: np.asarray(a)[:n], out)

@@ -1,0 +1,74 @@
+"""One summary of episodes, for metrics.json and a sweep's summary.csv alike: per group,
+counts, success and drop rates with Wilson 95 % intervals, and the mean of every metric
+with its t 95 % interval over HELD episodes only (a dropped or diverged episode is counted,
+never averaged in)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+SUCCESS = "meets_bounds"
+FLAGS = ("dropped", "diverged", SUCCESS)
+ID_COLUMNS = ("point", "episode", "seed")
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    if n == 0:
+        return (math.nan, math.nan)
+    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def mean_interval(x, confidence: float = 0.95) -> tuple[float, float, float]:
+    """(mean, low, high): Student t interval; nan bounds below two samples."""
+    x = np.asarray(x, float)
+    n = x.size
+    if n == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(x.mean())
+    if n < 2:
+        return (m, math.nan, math.nan)
+    se = float(x.std(ddof=1) / math.sqrt(n))
+    if se == 0:
+        return (m, m, m)
+    lo, hi = stats.t.interval(confidence, n - 1, loc=m, scale=se)
+    return (m, float(lo), float(hi))
+
+
+def summarize_group(df: pd.DataFrame, metric_cols: list[str]) -> dict:
+    held = ~(df["dropped"] | df["diverged"])
+    n = len(df)
+    row = {"n": n, "dropped": int(df["dropped"].sum()), "diverged": int(df["diverged"].sum()), "held": int(held.sum())}
+    k = int((df[SUCCESS] & held).sum())
+    lo, hi = wilson_interval(k, n)
+    row.update({"success_rate": k / n, "success_ci_low": lo, "success_ci_high": hi})
+    lo, hi = wilson_interval(row["dropped"], n)
+    row.update({"drop_rate": row["dropped"] / n, "drop_ci_low": lo, "drop_ci_high": hi})
+    for c in metric_cols:
+        m, lo, hi = mean_interval(df.loc[held, c].to_numpy())
+        row.update({f"{c}_mean": m, f"{c}_ci_low": lo, f"{c}_ci_high": hi})
+    return row
+
+
+def metric_columns(episodes: pd.DataFrame, exclude=()) -> list[str]:
+    skip = {*ID_COLUMNS, *FLAGS, *exclude}
+    return [c for c in episodes.columns if c not in skip and pd.api.types.is_numeric_dtype(episodes[c])]
+
+
+def summarize(episodes: pd.DataFrame, by: list[str] = (), carry: list[str] = ()) -> pd.DataFrame:
+    """One row per group of `by` (one row in all for by=[]), columns as in the module doc;
+    `carry` columns (a sweep point's axis values) are copied from each group's first row.
+    Non-numeric columns (labels) are neither grouped nor averaged unless named."""
+    by, carry = list(by), list(carry)
+    metric_cols = metric_columns(episodes, exclude=by + carry)
+    if not by:
+        return pd.DataFrame([summarize_group(episodes, metric_cols)])
+    rows = []
+    for key, df in episodes.groupby(by, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        rows.append({**dict(zip(by, key)), **{c: df[c].iloc[0] for c in carry}, **summarize_group(df, metric_cols)})
+    return pd.DataFrame(rows)

@@ -1,0 +1,268 @@
+"""Sweep files: parsing and validation, the parameter points, which points share a
+compiled program, and the deterministic chunk plan. No JAX here: a bad file is refused
+before anything is compiled or written.
+
+Sweep file (TOML):
+    name = "gains"
+    episodes_per_point = 64
+    seed = 0
+    chunk_size = 256                # episodes per device call, or "auto" (by device, see AUTO_CHUNK)
+    [base]                          # any Config keys (sections as in the config)
+    gait = { cycles = 1 }
+    [[grid]]                        # cartesian product of all grid axes
+    key = "controller.kp_pos"
+    values = [0.4, 0.8]
+    [random]                        # optional: `samples` points, each axis drawn independently
+    samples = 8
+    [[random.axes]]
+    key = "noise.force_std_n"
+    low = 0.05
+    high = 0.3
+    log = false
+
+Traced keys (config.py's `traced=True` fields: controller.*, noise.*, explore.* but N_max,
+estimator and filter) are batched with vmap: all their points share one compile. Model keys
+(object.*, grasp.*) are batched too when sim.impl = "jax": each distinct model is compiled
+by MuJoCo on the host and its differing mjx.Model leaves are stacked (models.ModelStack).
+Any other key (gait, sim, episode; explore.max_cycles, estimator, filter) changes the
+compiled program: points are grouped by those values, one compile per group. With
+sim.impl = "warp" model keys are grouped as well.
+
+Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) with the file's `seed`
+(it becomes every point's episode.seed, so episode.seed may not be set in base or an axis):
+common random numbers across points, so points differ by their parameters, not their noise
+draws; results do not depend on chunk or batch size beyond float32 rounding.
+
+Overrides (`mjx-regrasp sweep FILE --set KEY=VALUE`): a config key means the base config
+(`--set sim.impl=warp`), a sweep-file key keeps its name (`--set episodes_per_point=8`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import ConfigError, config_from_dict, is_traced, merge_overrides, read_toml, sections
+
+MODEL_SECTIONS = ("object", "grasp")
+SEED_KEY = "episode.seed"  # set from the sweep file's `seed` for every point
+
+
+@dataclasses.dataclass(frozen=True)
+class GridAxis:
+    key: str
+    values: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomAxis:
+    key: str
+    low: float
+    high: float
+    log: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    name: str
+    base: dict
+    grid: tuple[GridAxis, ...]
+    random_axes: tuple[RandomAxis, ...]
+    samples: int
+    episodes_per_point: int
+    seed: int
+    chunk_size: int | str  # episodes per device call, or "auto"
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
+                "seed": self.seed, "chunk_size": self.chunk_size,
+                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid],
+                "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]}}
+
+
+def _int(d, key, lo, default=None):
+    v = d.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{key}: expected an integer, got {v!r}")
+    if v < lo:
+        raise ConfigError(f"{key}: expected >= {lo}, got {v!r}")
+    return v
+
+
+def _chunk_size(data) -> int | str:
+    v = data.get("chunk_size", 64)
+    if isinstance(v, str):
+        if v != "auto":
+            raise ConfigError(f'chunk_size: expected an integer >= 1 or "auto", got {v!r}')
+        return v
+    return _int(data, "chunk_size", 1, 64)
+
+
+def _check_key(key: str, where: str) -> None:
+    if len(key.split(".")) < 2:
+        raise ConfigError(f"{where}: key {key!r} must be section.field")
+    # unknown keys raise here; the value itself is validated per point later
+    try:
+        config_from_dict(merge_overrides({}, [f"{key}=0"]))
+    except ConfigError as e:
+        if "unknown key" in str(e) or "expected a table" in str(e):
+            raise ConfigError(f"{where}: {e}") from None
+
+
+def _check_not_seed(key: str, where: str) -> None:
+    if key == SEED_KEY:
+        raise ConfigError(f"{where}: {SEED_KEY} cannot be an axis; episodes_per_point gives the replicates, "
+                          "the top-level `seed` seeds them")
+
+
+def parse_sweep(data: dict[str, Any]) -> SweepSpec:
+    allowed = {"name", "base", "grid", "random", "episodes_per_point", "seed", "chunk_size"}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ConfigError(f"unknown sweep key {unknown[0]}; allowed: {sorted(allowed)}")
+    base = data.get("base", {})
+    if not isinstance(base, dict):
+        raise ConfigError("base: expected a table of config keys")
+    config_from_dict(base)  # validate the base config
+    if "seed" in base.get("episode", {}):
+        raise ConfigError("base.episode.seed: set the sweep's top-level `seed` instead (it seeds every episode)")
+    grid = []
+    for i, ax in enumerate(data.get("grid", [])):
+        if not isinstance(ax, dict) or set(ax) - {"key", "values"} or "key" not in ax:
+            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}}")
+        _check_key(ax["key"], f"grid[{i}]")
+        vals = ax.get("values")
+        if not isinstance(vals, list) or not vals:
+            raise ConfigError(f"grid[{i}] ({ax['key']}): values must be a non-empty list")
+        grid.append(GridAxis(ax["key"], tuple(vals)))
+        _check_not_seed(ax["key"], f"grid[{i}]")
+    rnd = data.get("random", {})
+    if not isinstance(rnd, dict):
+        raise ConfigError("random: expected a table")
+    raxes = []
+    for i, ax in enumerate(rnd.get("axes", [])):
+        if not isinstance(ax, dict) or set(ax) - {"key", "low", "high", "log"} or "key" not in ax:
+            raise ConfigError(f"random.axes[{i}]: expected {{key, low, high, log}}")
+        _check_key(ax["key"], f"random.axes[{i}]")
+        lo, hi = ax.get("low"), ax.get("high")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)) or not lo < hi:
+            raise ConfigError(f"random.axes[{i}] ({ax['key']}): expected numbers low < high, got {lo!r}, {hi!r}")
+        if ax.get("log", False) and lo <= 0:
+            raise ConfigError(f"random.axes[{i}] ({ax['key']}): log sampling needs low > 0")
+        _check_not_seed(ax["key"], f"random.axes[{i}]")
+        raxes.append(RandomAxis(ax["key"], float(lo), float(hi), bool(ax.get("log", False))))
+    samples = _int(rnd, "samples", 1, 1) if raxes else 0
+    keys = [a.key for a in grid] + [a.key for a in raxes]
+    if len(set(keys)) != len(keys):
+        raise ConfigError(f"an axis key appears twice: {keys}")
+    return SweepSpec(
+        name=str(data.get("name", "sweep")), base=base, grid=tuple(grid), random_axes=tuple(raxes),
+        samples=samples, episodes_per_point=_int(data, "episodes_per_point", 1, 16),
+        seed=_int(data, "seed", 0, 0),
+        chunk_size=_chunk_size(data),
+    )
+
+
+def sweep_override(text: str) -> str:
+    """One override syntax for the sweep command: a config key (`sim.impl=warp`,
+    `gait.cycles=2`) sets the base config, as `--set` does for every other command; the
+    sweep file's own keys (episodes_per_point, seed, chunk_size, name) keep their names;
+    `base.` is accepted too."""
+    key = text.split("=", 1)[0].strip()
+    return f"base.{text.strip()}" if key.split(".")[0] in sections() else text
+
+
+def load_sweep(path: str | Path, overrides=()) -> SweepSpec:
+    return parse_sweep(merge_overrides(read_toml(path, "sweep file"), [sweep_override(o) for o in overrides]))
+
+
+def points(spec: SweepSpec) -> list[dict[str, Any]]:
+    """Parameter points: the grid's cartesian product, times `samples` random draws."""
+    grid = [dict(zip([a.key for a in spec.grid], combo)) for combo in itertools.product(*[a.values for a in spec.grid])]
+    if not spec.random_axes:
+        return grid
+    rng = np.random.default_rng(spec.seed)
+    out = []
+    for g in grid:
+        for _ in range(spec.samples):
+            p = dict(g)
+            for a in spec.random_axes:
+                u = rng.uniform()
+                p[a.key] = float(math.exp(math.log(a.low) + u * (math.log(a.high) - math.log(a.low)))
+                                 if a.log else a.low + u * (a.high - a.low))
+            out.append(p)
+    return out
+
+
+def point_config(spec: SweepSpec, point: dict[str, Any]):
+    overrides = [f"{SEED_KEY}={spec.seed}"] + [f"{k}={json.dumps(v)}" for k, v in point.items()]
+    try:
+        return config_from_dict(merge_overrides(spec.base, overrides))
+    except ConfigError as e:
+        raise ConfigError(f"sweep point {point}: {e}") from None
+
+
+def _signature(point: dict[str, Any], keep) -> tuple:
+    return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if keep(k)))
+
+
+def static_signature(point: dict[str, Any], model_batched: bool = True) -> tuple:
+    """The values that need their own compile: all but traced (and, if batched, model) keys."""
+    return _signature(point, lambda k: not is_traced(k) and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
+
+
+def model_signature(point: dict[str, Any]) -> tuple:
+    return _signature(point, lambda k: k.split(".")[0] in MODEL_SECTIONS)
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    group: int
+    index: int
+    episodes: tuple[tuple[int, int], ...]  # (point, episode) pairs
+
+    @property
+    def name(self) -> str:
+        return f"g{self.group:03d}_c{self.index:05d}.parquet"
+
+
+# chunk_size = "auto": episodes per device and call. Measured on one H100 (benchmarks/results/
+# h100_20261214): 38 episodes/s at 1024, 105 at 4096; on the 2-core CPU larger batches gain little.
+AUTO_CHUNK = {"cpu": 64, "gpu": 4096, "cuda": 4096, "rocm": 4096, "tpu": 4096}
+
+
+def resolve_chunk_size(spec: SweepSpec, manifest: dict, backend: str, n_devices: int) -> int:
+    """The chunk size to plan with: the file's number; for "auto" the one a resumed store was
+    planned with (chunk files are named by it), else AUTO_CHUNK for this backend x devices."""
+    if spec.chunk_size != "auto":
+        return int(spec.chunk_size)
+    if manifest.get("chunk_size_resolved"):
+        return int(manifest["chunk_size_resolved"])
+    return AUTO_CHUNK.get(backend, AUTO_CHUNK["cpu"]) * n_devices
+
+
+def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None,
+                chunk_size: int | None = None) -> tuple[list[list[int]], list[Chunk]]:
+    """Deterministic chunking: points grouped by static signature, episodes in order.
+    `cfgs` (the points' configs) tell which points run on warp (model keys not batched);
+    `chunk_size` overrides the spec's (needed when it is "auto")."""
+    size = chunk_size if chunk_size is not None else spec.chunk_size
+    if not isinstance(size, int):
+        raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(pts):
+        impl = cfgs[i].sim.impl if cfgs is not None else point_config(spec, p).sim.impl
+        groups.setdefault(static_signature(p, model_batched=impl == "jax"), []).append(i)
+    group_points = list(groups.values())
+    chunks = []
+    for g, idx in enumerate(group_points):
+        pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point)]
+        for c in range(0, len(pairs), size):
+            chunks.append(Chunk(g, c // size, tuple(pairs[c : c + size])))
+    return group_points, chunks
