@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import experiments, figures, rollout, scene
+from . import bench, experiments, figures, rollout, scene
 from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
 from .render import render_scene
 from .runtime import enable_compilation_cache
@@ -169,6 +169,17 @@ def _render(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    cfg = load_config(args.config, args.set)
+    enable_compilation_cache()
+    print(f"bench on {jax.devices()[0].device_kind} ({jax.default_backend()}), {len(jax.devices())} device(s)")
+    rows = bench.run_bench(cfg, args.mode, args.impl, args.batch, args.repeats)
+    path = bench.write_results(rows, args.set, Path(args.out))
+    print(bench.table(rows))
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-regrasp", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -208,6 +219,14 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--trace", action="append", default=[], metavar="POINT:EPISODE",
                     help="re-simulate and trace this episode (repeatable)")
     pp.set_defaults(func=_plot)
+    bp = sub.add_parser("bench", help="closed loop vs physics ceiling throughput; writes a results file")
+    common(bp)
+    bp.add_argument("--mode", nargs="+", default=["closed_loop", "ceiling"], choices=bench.MODES)
+    bp.add_argument("--impl", nargs="+", default=["jax"], choices=["jax", "warp"])
+    bp.add_argument("--batch", nargs="+", type=int, default=[8], help="episodes per call, 1 to 65536")
+    bp.add_argument("--repeats", type=int, default=1, help="timed calls after the compiling one (best kept)")
+    bp.add_argument("--out", default="benchmarks/results", help="folder for <device>-<date>.json")
+    bp.set_defaults(func=_bench)
     rp = sub.add_parser("render", help="render the scene at the initial grasp to a PNG (headless)")
     common(rp)
     rp.add_argument("--out", default="docs/scene.png")

@@ -20,7 +20,15 @@ from tqdm import tqdm
 from . import params as params_mod
 from . import runtime, stats, store
 from .episode import metrics
-from .sweep_spec import SweepSpec, model_signature, plan_chunks, point_config, points, resolve_chunk_size
+from .sweep_spec import (
+    SweepSpec,
+    group_variants,
+    model_signature,
+    plan_chunks,
+    point_config,
+    points,
+    resolve_chunk_size,
+)
 
 
 def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
@@ -64,13 +72,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in group_progs:
-            # the group's model variants in order of first appearance; each point's row
-            variant_of = {}
-            for p in group_points[g]:
-                variant_of.setdefault(signatures[p], p)
-            rows = {sig: i for i, sig in enumerate(variant_of)}
-            prog = runtime.program([cfgs[p] for p in variant_of.values()], padded, False, programs)
-            group_progs[g] = (prog, rows)
+            variants, rows = group_variants(pts, cfgs, group_points[g])
+            group_progs[g] = (runtime.program(variants, padded, False, programs), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
         point_ids = np.array([p for p, _ in pairs])

@@ -1,4 +1,4 @@
-"""Shared, session-scoped scenes and jitted functions: JAX compiles are slow on 2 cores."""
+"""Shared, session-scoped scenes, params and jitted functions: JAX compiles are slow on 2 cores."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import os
 import jax
 import pytest
 
+from mjx_regrasp import params as params_mod
 from mjx_regrasp import scene as scene_mod
-from mjx_regrasp.cli import enable_compilation_cache
 from mjx_regrasp.config import load_config
+from mjx_regrasp.runtime import enable_compilation_cache
 
 enable_compilation_cache()
 
@@ -20,6 +21,12 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 @pytest.fixture(scope="session")
 def cfg():
     return load_config()
+
+
+@pytest.fixture(scope="session")
+def params(cfg):
+    """The default config's traced numbers (gains, Algorithm 1, the paper's noise)."""
+    return params_mod.from_config(cfg)
 
 
 @pytest.fixture(scope="session")
@@ -41,13 +48,25 @@ def step_fn(scene):
 
 
 @pytest.fixture(scope="session")
-def warp_scene(cfg):
+def programs():
+    """Compiled episode programs shared by every test of the session (runtime.program's cache)."""
+    return {}
+
+
+@pytest.fixture(scope="session")
+def warp_scene():
     if not HAS_WARP:
         if os.environ.get("MJX_REGRASP_REQUIRE_WARP") == "1":  # CI: a missing backend is a failure
             pytest.fail("MJX_REGRASP_REQUIRE_WARP=1 but warp-lang is not installed")
         pytest.skip("warp-lang is not installed (pip install 'mjx-regrasp[warp]')")
-    from mjx_regrasp.config import config_from_dict, to_dict
+    return scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 
-    d = to_dict(cfg)
-    d["sim"]["impl"] = "warp"
-    return scene_mod.make_scene(config_from_dict(d))
+
+@pytest.fixture(scope="session")
+def mjx_batch(cfg, programs):
+    """Two default episodes (one gait cycle, the paper's noise) in MJX, with their logs:
+    shared by the episode tests and the C MuJoCo cross-check."""
+    from mjx_regrasp import experiments
+
+    m, log, _ = experiments.run_batch(cfg, 2, programs=programs)
+    return m, log

@@ -80,3 +80,15 @@ def test_configs_are_frozen():
     with pytest.raises(AttributeError):
         cfg.object.radius_m = 1.0  # type: ignore[misc]
     assert math.isclose(cfg.sim.control_dt_s, 0.01)
+
+
+def test_traced_fields_are_marked_in_the_config():
+    """The one source of truth for what a sweep batches under one compile."""
+    from mjx_regrasp.config import is_traced, traced_keys
+
+    keys = set(traced_keys())
+    assert {"controller.kp_pos", "noise.force_std_n", "explore.eta", "explore.objective"} <= keys
+    for static in ("explore.max_cycles", "explore.estimator", "explore.filter", "gait.cycles", "sim.impl",
+                   "object.radius_m", "episode.seed"):
+        assert not is_traced(static), static
+    assert all(is_traced(k) for k in keys) and not is_traced("nosuch.key")

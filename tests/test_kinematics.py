@@ -6,8 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjx_regrasp import hand_model
 from mjx_regrasp import kinematics as K
 from mjx_regrasp.config import FINGERS
+from mjx_regrasp.scene import build_hand_model
 
 POS_TOL_M = 1e-5  # float32 forward kinematics of a ~10 cm chain: ~1e-7 relative
 JAC_TOL_M = 1e-4  # per radian; float32 jacfwd through five rotations
@@ -15,10 +17,8 @@ JAC_TOL_M = 1e-4  # per radian; float32 jacfwd through five rotations
 
 @pytest.fixture(scope="module")
 def hand():
-    from mjx_regrasp.scene import build_hand_model
-
     m = build_hand_model()
-    return m, K.from_mj_model(m)
+    return m, hand_model.from_mj_model(m)
 
 
 def _random_q(kin, rng):
@@ -28,7 +28,7 @@ def _random_q(kin, rng):
 
 def _mj_at(m, q):
     d = mujoco.MjData(m)
-    d.qpos[K.hand_joint_qpos_adr(m)] = q
+    d.qpos[hand_model.hand_joint_qpos_adr(m)] = q
     mujoco.mj_kinematics(m, d)
     mujoco.mj_comPos(m, d)
     return d
@@ -140,3 +140,14 @@ def test_unit_and_clip_norm_act_along_the_last_axis():
     c = clip_norm(v, 0.5)
     np.testing.assert_allclose(c[0], [0.3, 0.4, 0.0], atol=1e-6)  # scaled to the limit, same direction
     np.testing.assert_array_equal(c[1:], v[1:])  # zero and short vectors pass unchanged
+
+
+def test_hand_state_is_the_forward_kinematics_once(hand):
+    """One HandState per cycle carries what FK and the Jacobians would recompute."""
+    m, kin = hand
+    q = jnp.asarray(_random_q(kin, np.random.default_rng(5)))
+    hs = K.hand_state(kin, q)
+    np.testing.assert_allclose(np.asarray(hs.centres), np.asarray(K.tip_centres(kin, q)), atol=1e-7)
+    pts = hs.centres + 0.005
+    np.testing.assert_allclose(np.asarray(K.jacobians_at(kin, hs, pts)),
+                               np.asarray(K.actuator_jacobians(kin, q, pts)), atol=1e-7)

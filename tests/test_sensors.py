@@ -9,10 +9,11 @@ from mujoco import mjx
 
 from mjx_regrasp import scene as scene_mod
 from mjx_regrasp.config import FINGERS, NoiseConfig
-from mjx_regrasp.sensors import NoiseParams, observe
+from mjx_regrasp.params import section_from_config
+from mjx_regrasp.sensors import observe
 
-NO_NOISE = NoiseParams.from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0))
-DEFAULT_NOISE = NoiseParams.from_config(NoiseConfig())
+NO_NOISE = section_from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0))
+DEFAULT_NOISE = section_from_config(NoiseConfig())
 FORCE_TOL_N = 2e-3  # MJX float32 contact sensor vs mj_contactForce on the same state
 POS_TOL_M = 2e-5
 NORMAL_TOL = 1e-3  # sphere-sphere contact: the normal is the line of centres
@@ -106,7 +107,7 @@ def test_noise_has_configured_mean_and_sigma(scene, mjx_state, observe_fn):
     noise = NoiseConfig(contact_pos_std_m=0.003, force_std_n=0.1, object_pos_std_m=0.002,
                         object_rot_std_rad=0.01, joint_angle_std_rad=0.004)
     clean = observe_fn(mjx_state, jax.random.PRNGKey(0), NO_NOISE)
-    batch = _noise_batch(scene, mjx_state, noise)
+    batch = _noise_batch(scene, mjx_state, section_from_config(noise))
     checks = [
         (batch.contact_pos_m - clean.contact_pos_m, noise.contact_pos_std_m),
         (batch.normal_force_n - clean.normal_force_n, noise.force_std_n),

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Wheels that a GPU machine without internet lacks (it has Python 3.12 and jax with CUDA),
+# downloaded here into .gpu/ (git-ignored) for carrying there:
+#
+#   bash benchmarks/gpu_wheels.sh          # mujoco, mujoco-mjx, warp-lang (+ their small deps)
+#
+# Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB) are split into
+# 48 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits one transfer.
+# On the GPU machine: put every part into /tmp/parts/, then `bash .gpu/small/install.sh`
+# joins them and installs everything into /tmp/site (export PYTHONPATH=/tmp/site).
+# benchmarks/gpu_session.sh does that install itself when it finds .gpu/small.
+set -euo pipefail
+cd "$(git rev-parse --show-toplevel)"
+grep -qx '/.gpu/' .git/info/exclude 2>/dev/null || echo '/.gpu/' >> .git/info/exclude
+rm -rf .gpu && mkdir -p .gpu/small .gpu/big
+python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+  --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
+  --platform manylinux2014_x86_64 -d .gpu/big \
+  "mujoco==4.0.1" "mujoco-mjx==3.17.0" "warp-lang==1.20.1" "glfw" "pyopengl" "trimesh" "tqdm" "${@}"
+n=0
+for whl in .gpu/big/*.whl; do
+  if [ "$(stat -c %s "$whl")" -lt $((20 * 1024 * 1024)) ]; then mv "$whl" .gpu/small/; continue; fi
+  name=$(basename "$whl")
+  split -b 48M -d "$whl" ".gpu/big/$name.part"
+  for part in .gpu/big/"$name".part*; do n=$((n + 1)); mkdir -p ".gpu/p$n"; mv "$part" ".gpu/p$n/"; done
+  rm "$whl"
+done
+rmdir .gpu/big
+cat > .gpu/small/install.sh <<'INSTALL'
+#!/usr/bin/env bash
+# join the carried parts (/tmp/parts) and install every wheel into /tmp/site
+set -e
+mkdir -p /tmp/parts /tmp/joined
+for base in $(ls /tmp/parts | sed 's/\.part[0-9]*$//' | sort -u); do cat /tmp/parts/"$base".part* > /tmp/joined/"$base"; done
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site \
+  "$(dirname "$0")"/*.whl $(ls /tmp/joined/*.whl 2>/dev/null)
+INSTALL
+du -sh .gpu/* | sed 's/^/  /'

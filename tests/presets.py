@@ -1,0 +1,19 @@
+"""Tiny-episode presets shared by the tests: the same programs as full episodes (one finger
+visit, short phases), so behaviour is checked at a fraction of the compile and run time."""
+
+from mjx_regrasp.config import merge_overrides
+
+# one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`)
+TINY = ["gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
+        "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
+TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
+
+# a notebook-sized episode: one visit with a longer move and exploration (150 cycles)
+SHORT = ["episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
+         "gait.relax_cycles=20", "gait.move_cycles=30", "explore.max_cycles=40", "gait.regrip_cycles=20"]
+
+# the paper's bounds and what a held, rotated episode must show (tests of whole episodes)
+POSITION_BOUND_M = 1e-3  # the paper: < 0.1 cm
+ORIENTATION_BOUND_RAD = 0.01  # the paper: < 0.01 rad
+ROTATION_TOL_RAD = 0.00873  # 0.5 deg: achieved vs commanded 4 x 5 deg
+FORCE_RMS_MAX_N = 0.2  # planned vs true normal force of the passive fingers

@@ -1,0 +1,79 @@
+"""The package's shape: dependencies run one way (config -> controller -> simulator ->
+episode -> runtime -> sweep/experiments -> cli), the controller never loads the simulator,
+and no import hides inside a function."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "mjx_regrasp"
+
+# every module's layer: a module may import only modules of lower layers
+LAYER = {
+    "config": 0, "spatial": 0, "observation": 0,
+    "params": 1,
+    "kinematics": 2, "grasp_quality": 2, "gait": 2,
+    "force_planner": 3, "exploration": 3, "reposition": 3,
+    "local_controller": 4,
+    "controller": 5,
+    # the simulator side
+    "hand_model": 6, "scene": 7, "models": 8, "sensors": 8, "render": 8,
+    "episode": 9, "rollout": 10, "mujoco_driver": 10,
+    # drivers
+    "store": 10, "stats": 10, "sweep_spec": 10, "runtime": 11, "figures": 11,
+    "experiments": 12, "sweep": 12, "bench": 12, "cli": 13,
+}
+CONTROLLER_SIDE = [m for m, layer in LAYER.items() if layer <= LAYER["controller"]]
+OPTIONAL_IMPORTS = {("scene", "warp")}  # sim.impl='warp' checks that warp-lang is installed
+
+
+def _internal_imports(name: str) -> set[str]:
+    tree = ast.parse((PACKAGE / f"{name}.py").read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            if node.module:
+                out.add(node.module.split(".")[0])
+            else:
+                out |= {a.name for a in node.names if a.name != "__version__"}
+    return out
+
+
+def test_every_module_has_a_layer():
+    modules = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
+    assert modules == set(LAYER), f"place new modules in LAYER: {sorted(modules ^ set(LAYER))}"
+
+
+@pytest.mark.parametrize("name", sorted(LAYER))
+def test_imports_run_one_way(name):
+    upward = {m for m in _internal_imports(name) if LAYER[m] >= LAYER[name]}
+    assert not upward, f"{name} (layer {LAYER[name]}) imports {sorted(upward)} of the same or a higher layer"
+
+
+@pytest.mark.parametrize("name", sorted(LAYER))
+def test_no_import_hides_in_a_function(name):
+    tree = ast.parse((PACKAGE / f"{name}.py").read_text())
+    hidden = [ast.unparse(sub) for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)
+              for sub in ast.walk(node) if isinstance(sub, (ast.Import, ast.ImportFrom))]
+    hidden = [h for h in hidden if (name, h.split()[-1]) not in OPTIONAL_IMPORTS]
+    assert not hidden, hidden
+
+
+@pytest.mark.parametrize("name", CONTROLLER_SIDE)
+def test_the_controller_side_never_loads_the_simulator(name):
+    """The controller sees Observations: importing any of its modules (and so the package's
+    __init__) in a fresh interpreter must not load mujoco."""
+    code = (f"import sys, mjx_regrasp.{name}; "
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('mujoco', 'warp')); print(bad)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == "[]", f"importing mjx_regrasp.{name} loaded {res.stdout.strip()}"
+
+
+def test_public_api_is_re_exported():
+    import mjx_regrasp
+
+    for name in mjx_regrasp.__all__:
+        assert getattr(mjx_regrasp, name) is not None

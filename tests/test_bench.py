@@ -1,0 +1,40 @@
+"""`mjx-regrasp bench` (bench.py): every mode measures and the results file has the promised
+rows (speed itself is measured by the benchmark, never asserted in a test)."""
+
+import json
+
+import pytest
+from presets import TINY
+
+from mjx_regrasp import bench
+from mjx_regrasp.cli import main
+from mjx_regrasp.config import ConfigError, load_config
+
+ROW_KEYS = {"mode", "impl", "batch", "steps_per_s", "episodes_per_s", "compile_s", "peak_memory_bytes", "device",
+            "commit"}
+
+
+@pytest.fixture(scope="module")
+def rows(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    args = ["bench", "--mode", "closed_loop", "ceiling", "mujoco_rollout", "--batch", "2", "--out", str(out)]
+    for o in TINY:
+        args += ["--set", o]
+    assert main(args) == 0
+    (path,) = out.glob("*.json")
+    return json.loads(path.read_text())["rows"]
+
+
+def test_every_mode_writes_a_row_with_the_promised_fields(rows):
+    assert [(r["mode"], r["impl"]) for r in rows] == [("closed_loop", "jax"), ("ceiling", "jax"),
+                                                      ("mujoco_rollout", "mujoco")]
+    for r in rows:
+        assert ROW_KEYS <= set(r) and r["steps_per_s"] > 0 and r["batch"] == 2
+        assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
+
+
+def test_bad_requests_are_named():
+    with pytest.raises(ConfigError, match="unknown mode 'fast'"):
+        bench.run_bench(load_config(), ["fast"], ["jax"], [2])
+    with pytest.raises(ConfigError, match="batches must be >= 1"):
+        bench.run_bench(load_config(), ["ceiling"], ["jax"], [0])

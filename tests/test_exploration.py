@@ -1,0 +1,101 @@
+"""Algorithm 1 on an analytic objective over a sphere (exploration.py)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_regrasp import exploration
+from mjx_regrasp import params as params_mod
+from mjx_regrasp.config import ExplorationConfig
+
+R = 0.025
+
+
+DT = 0.01
+
+
+def _phi(c, u):
+    """Smooth objective on the sphere, maximal at R u (range 0..10, like the normalised measures)."""
+    return 5.0 * (1.0 + jnp.dot(c, u) / R)
+
+
+def _explore_on_sphere(cfg, c0, u, key, cycles, phi_noise=0.0):
+    p = params_mod.section_from_config(cfg)
+
+    def body(carry, k):
+        s, c = carry
+        normal = -c / jnp.linalg.norm(c)  # tip centre -> contact: into the object
+        phi = _phi(c, u) + phi_noise * jax.random.normal(k)
+        s, v = exploration.step(cfg, p, s, phi, c, normal)
+        c = c + v * DT
+        c = R * c / jnp.linalg.norm(c)  # the contact stays on the surface
+        return (s, c), phi
+
+    s0 = exploration.init(cfg, p, key, _phi(c0, u), c0)
+    (s, c), phis = jax.lax.scan(body, (s0, c0), jax.random.split(key, cycles))
+    return s, c, phis
+
+
+SEEDS = 16
+
+
+def _final_phis(estimator):
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator=estimator, epsilon=0.0)
+    u = jnp.array([0.0, 0.0, 1.0])
+    c0 = R * jnp.array([np.sin(1.0), 0.0, np.cos(1.0)])  # 1 rad (2.5 cm of surface) from the maximum
+    run = jax.jit(jax.vmap(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000)))
+    s, c, phis = run(jax.random.split(jax.random.PRNGKey(0), SEEDS))
+    return np.asarray(phis[:, 0]), np.asarray(phis[:, -1]), np.asarray(c), s
+
+
+def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
+    """The paper's per-axis rule from 16 random initial gradients: most runs end at the
+    maximum (phi = 10); a run can stall where its path's directional derivative vanishes
+    (the sliding average then decays to zero, which the stop test reads as convergence)."""
+    start, final, c, s = _final_phis("per_axis")
+    assert np.median(final) > 9.5
+    assert (final > start + 1.0).sum() >= 12
+    angles = np.arccos(np.clip(c @ np.array([0, 0, 1.0]) / R, -1, 1))
+    assert np.median(angles) < 0.15
+    assert (np.asarray(s.updates) == 4000 // ExplorationConfig().update_every).all()
+
+
+def test_least_squares_estimator_climbs_along_its_path():
+    """(phi'-phi) dc/|dc|^2 sees only the directional derivative along the motion: it climbs,
+    but turns towards the maximum less well than the per-axis rule."""
+    start, final, _, _ = _final_phis("least_squares")
+    assert (final > start + 0.1).all()
+    assert np.median(final) > 8.5
+
+
+def test_algorithm1_stops_at_epsilon_and_at_n_max():
+    u = jnp.array([0.0, 0.0, 1.0])
+    c0 = R * jnp.array([0.0, 0.0, 1.0])  # at the maximum: the tangential gradient vanishes
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=500, epsilon=5.0)
+    s, _, _ = jax.jit(lambda k: _explore_on_sphere(cfg, c0, u, k, 600))(jax.random.PRNGKey(1))
+    assert bool(s.done) and int(s.converged_at) < 500
+    cfg = dataclasses.replace(ExplorationConfig(), max_cycles=50, epsilon=0.0)
+    s, _, _ = _explore_on_sphere(cfg, c0 * 0 + R * jnp.array([1.0, 0, 0]), u, jax.random.PRNGKey(2), 80)
+    assert bool(s.done) and int(s.converged_at) == 50
+
+
+def test_initial_gradient_is_random_with_configured_sigma():
+    cfg = ExplorationConfig()
+    keys = jax.random.split(jax.random.PRNGKey(3), 3000)
+    p = params_mod.section_from_config(cfg)
+    g = jax.vmap(lambda k: exploration.init(cfg, p, k, 0.0, jnp.zeros(3)).g)(keys)
+    np.testing.assert_allclose(np.asarray(g).std(0), cfg.grad_init_std, rtol=0.06)
+
+
+def test_raw_estimates_are_clipped_and_per_axis_is_the_papers():
+    dc = jnp.array([0.001, 0.002, 0.0])
+    est = exploration.estimate_gradient(0, 0.1, dc)
+    np.testing.assert_allclose(np.asarray(est), [100.0, 50.0, 0.0], rtol=1e-6)
+    assert float(jnp.abs(exploration.estimate_gradient(0, 0.1, jnp.zeros(3))).max()) == 0.0  # no division by 0
+    cfg = ExplorationConfig(grad_max=10.0, smoothing=0.9)
+    tx = exploration.gradient_filter(cfg, params_mod.section_from_config(cfg))
+    st = tx.init(jnp.zeros(3))
+    out, _ = tx.update(jnp.array([300.0, 400.0, 0.0]), st)
+    np.testing.assert_allclose(np.asarray(out), 0.1 * np.array([6.0, 8.0, 0.0]), rtol=1e-5)

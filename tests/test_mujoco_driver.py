@@ -1,0 +1,57 @@
+"""The same controller functions driving C MuJoCo (mujoco.mj_step) in a sequential loop:
+the cross-check of the MJX episodes, and the multi-cycle regrasping beyond the paper."""
+
+import numpy as np
+import pytest
+from presets import ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
+
+from mjx_regrasp import mujoco_driver
+from mjx_regrasp import params as params_mod
+from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.config import load_config
+from mjx_regrasp.episode import Episode, metrics
+
+
+def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
+    """The same controller functions driving mujoco.mj_step in a sequential loop."""
+    m_mjx, _ = mjx_batch
+    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0, params)
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
+                                                               abs=ROTATION_TOL_RAD)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
+    assert int(m["regrasps_completed"]) == 4
+
+
+MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
+
+
+# of each actuator's range, final servo targets vs the initial grasp: the episode ends with
+# the thumb's visit, three steps after the ring finger's return (measured 0.23 on the ring
+# abduction); riding round with the object instead takes actuators to their limits (1.0)
+POSTURE_DRIFT_MAX = 0.3
+
+
+LIMIT_MARGIN_MIN = 0.05  # of each actuator's range, from either limit, at the end
+
+
+def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
+    """Beyond the paper (gait.reposition): in each visit the relaxed finger lifts off and
+    returns to its contact direction at release, so over five gait cycles the fingers stay
+    in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
+    noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
+    round with the object, scripts/gait_drift.py.)"""
+    cfg = load_config(overrides=[f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    sc = scene_mod.make_scene(cfg)
+    final, _ = mujoco_driver.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert int(m["regrasps_completed"]) == 4 * MULTI_CYCLES
+    assert float(m["rotation_achieved_rad"]) > np.radians(90.0)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
+    z01 = (np.asarray(final.ctrl.local.z) - lo) / (hi - lo)
+    assert np.abs(z01 - (sc.ctrl0 - lo) / (hi - lo)).max() < POSTURE_DRIFT_MAX
+    assert np.minimum(z01, 1.0 - z01).min() > LIMIT_MARGIN_MIN

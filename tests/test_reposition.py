@@ -1,0 +1,42 @@
+"""RETURN (gait.reposition, beyond the paper): the relaxed fingertip's path (reposition.py)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_regrasp import gait, reposition
+from mjx_regrasp.config import load_config
+
+
+def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
+    """gait.reposition (beyond the paper): the relaxed fingertip's path in RETURN, per cycle."""
+    cfg = load_config(overrides=["gait.reposition=true"])
+    g, sch = cfg.gait, gait.schedule(cfg)
+    vmax_m = g.reposition_speed_m_s * cfg.sim.control_dt_s
+    obj, quat = jnp.array([0.01, -0.04, 0.12]), jnp.array([1.0, 0.0, 0.0, 0.0])  # object x = palm x
+    mem = reposition.ReleaseMemory(direction=jnp.tile(jnp.array([0.0, 0.0, 1.0]), (4, 1)),
+                                   distance_m=jnp.full(4, 0.03))
+
+    def step(ph, centres):
+        return reposition.step(g, sch, cfg.sim.control_dt_s, ph, centres, obj, quat, mem)
+
+    th = g.rotation_step_rad
+    lead_dir = jnp.array([0.0, np.sin(th), np.cos(th)])  # z turned by -step about x
+
+    def phase(tau):
+        return gait.GaitPhase(*(jnp.asarray(v) for v in (gait.RETURN, 0, 3, 0, tau, 0.0, 0.0)))
+
+    # mid-way, far from home: full speed, straight towards the lead direction plus the clearance
+    far = obj + jnp.array([0.03, 0.0, 0.0])
+    dx = step(phase(sch.ret // 2), jnp.tile(far, (4, 1)))
+    assert float(jnp.linalg.norm(dx[0])) == pytest.approx(vmax_m, rel=1e-5)
+    target = obj + lead_dir * (0.03 + g.reposition_clearance_m + reposition.RETURN_HOVER_M)
+    np.testing.assert_allclose(dx[0] / vmax_m, (target - far) / jnp.linalg.norm(target - far), atol=1e-6)
+    # on the lead direction mid-way, the tip is held off the surface: it moves outwards
+    on_lead = jnp.tile(obj + lead_dir * 0.03, (4, 1))
+    up = step(phase(sch.ret // 2), on_lead)
+    assert float(up[0] @ lead_dir) > 0.9 * vmax_m
+    # in the last cycle it comes down to just above the surface (the touch is the force loop's)
+    high = on_lead + lead_dir * g.reposition_clearance_m
+    down = step(phase(sch.ret - 1), high)
+    assert float(down[0] @ lead_dir) < 0

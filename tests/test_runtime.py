@@ -1,0 +1,49 @@
+"""The compiled batch program (runtime.py): reuse only for the same program, with the same
+results as a fresh compile."""
+
+import numpy as np
+from presets import SHORT, TINY_BASE
+
+from mjx_regrasp import experiments, runtime, sweep_spec
+from mjx_regrasp.config import load_config
+
+
+def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results():
+    """A notebook changing a gain keeps the compiled program; the reused program computes
+    exactly what a fresh compile for that gain computes."""
+    programs = {}
+    m_a, _, _ = experiments.run_batch(load_config(overrides=SHORT), programs=programs)
+    soft = load_config(overrides=SHORT + ["controller.kp_pos=0.4"])
+    m_b, _, _ = experiments.run_batch(soft, programs=programs)
+    assert len(programs) == 1
+    m_fresh, _, _ = experiments.run_batch(soft)
+    for k in m_b:
+        np.testing.assert_array_equal(m_b[k], m_fresh[k], err_msg=k)
+    assert not np.array_equal(m_a["orientation_error_max_rad"], m_b["orientation_error_max_rad"])
+
+
+def test_program_key_changes_with_the_program_only():
+    """Reused programs must be the same program: traced values do not change the key; a
+    static key, a model variant (and its order), the seed, the batch shape, the log or the
+    device count do."""
+
+    def key(padded=2, n_dev=1, with_log=False, **kw):
+        d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
+             "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]} | kw
+        spec = sweep_spec.parse_sweep(d)
+        pts = sweep_spec.points(spec)
+        cfgs = [sweep_spec.point_config(spec, p) for p in pts]
+        variants, _ = sweep_spec.group_variants(pts, cfgs, list(range(len(pts))))
+        return runtime.program_key(variants, padded, with_log, n_dev)
+
+    ref = key()
+    assert key(grid=[{"key": "controller.kp_pos", "values": [0.3, 0.9]}]) == ref  # traced
+    assert key(grid=[{"key": "noise.force_std_n", "values": [0.0, 0.2]}]) == ref  # traced
+    assert key(grid=[{"key": "explore.objective", "values": ["manipulability", "stability"]}]) == ref  # traced
+    assert key(base=TINY_BASE | {"gait": TINY_BASE["gait"] | {"move_cycles": 21}}) != ref
+    assert key(base=TINY_BASE | {"explore": {"max_cycles": 21}}) != ref  # explore, but static
+    assert key(grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}]) != ref  # model variants
+    assert key(grid=[{"key": "object.mass_kg", "values": [0.05, 0.04]}]) != key(
+        grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}])  # their order (stack rows)
+    assert key(seed=3) != ref  # episode keys are folded from the seed inside the program
+    assert key(padded=4) != ref and key(n_dev=2) != ref and key(with_log=True) != ref
