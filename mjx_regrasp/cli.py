@@ -21,7 +21,7 @@ import pandas as pd
 from . import bench, experiments, figures, rollout, scene
 from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
 from .render import render_scene
-from .runtime import enable_compilation_cache
+from .runtime import enable_compilation_cache, init_distributed
 from .scene import ModelError
 from .store import fresh_dir, publish
 from .sweep import run_sweep
@@ -127,9 +127,11 @@ def _sweep(args) -> int:
     spec = load_sweep(args.file, args.set)
     out = Path(args.out)
     if args.coordinator:
-        jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
+        init_distributed(args.coordinator, args.num_processes, args.process_id)
     enable_compilation_cache()
     run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
+    if jax.process_index() != 0:  # process 0 reports; the others computed their shards
+        return 0
     summary = pd.read_csv(out / "summary.csv")
     cols = [c for c in summary.columns if c in ("point", "n", "held", "dropped", "diverged", "success_rate",
                                                 "success_ci_low", "success_ci_high")]

@@ -109,7 +109,9 @@ class _Section:
 @dataclasses.dataclass(frozen=True)
 class SimConfig(_Section):
     _key = "sim"
-    impl: str = _field("jax", choices=("jax", "warp"), doc="MJX backend")
+    impl: str = _field("jax", choices=("jax", "warp", "mujoco"),
+                       doc="physics: MJX's jax or warp backend, or C MuJoCo on all host cores (the controller "
+                           "stays batched JAX)")
     timestep_s: float = _field(0.002, 1e-4, 0.01, doc="physics step")
     substeps: int = _field(5, 1, 100, doc="physics steps per control cycle")
     solver_iterations: int = _field(20, 1, 200)

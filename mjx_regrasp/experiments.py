@@ -43,10 +43,11 @@ def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: di
     reuses its compiled program instead of compiling again.
     """
     idx = np.arange(cfg.episode.batch if batch is None else batch) if episodes is None else np.asarray(episodes)
-    prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs)
+    # the form run_batch has always had: initial grasps from scene.reset, one Params for
+    # the batch (runtime.build_program says why)
+    prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs, start="reset")
     t0 = time.perf_counter()
-    acc, log = runtime.execute(prog, idx, params_mod.broadcast(params_mod.from_config(cfg), len(idx)),
-                               [0] * len(idx))
+    acc, log = runtime.execute(prog, idx, params_mod.from_config(cfg), [0] * len(idx))
     wall = time.perf_counter() - t0
     return metrics(acc, cfg), {k: np.asarray(v) for k, v in log._asdict().items()}, wall
 

@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from .config import ExplorationConfig
@@ -70,7 +71,7 @@ def contact_frame(normal: jax.Array) -> jax.Array:
     return jnp.stack([x, jnp.cross(n, x), n], axis=-1)
 
 
-P_TANGENT = jnp.diag(jnp.array([1.0, 1.0, 0.0]))
+P_TANGENT = np.diag([1.0, 1.0, 0.0])  # numpy: no device work at import (jax.distributed comes first)
 
 
 class ExploreState(NamedTuple):

@@ -1,10 +1,19 @@
-"""The same controller, sensors and scoring driving C MuJoCo (`mujoco.mj_step`), one episode
-in a sequential loop: the CPU cross-check of the MJX results and the timing baseline.
-Scripts that need a look inside the loop (scripts/gait_drift.py) pass `on_cycle`."""
+"""The same episode (sensors, controller, scoring) driving C MuJoCo (`mujoco.mj_step`):
+`sim.impl = "mujoco"` for CPU users, and the cross-check of the MJX results.
+
+A batch of episodes keeps one MjData each; per control cycle the jitted, vmapped
+controller computes every episode's servo targets in one call, then a thread pool steps
+each episode's substeps in C (mj_step releases the GIL, so the threads run on all cores),
+then the next call scores the new states and computes the next targets. The controller
+sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
+Scripts that need a look inside the loop (scripts/gait_drift.py) pass `on_cycle`.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -18,7 +27,7 @@ from .params import Params
 
 
 class MjView(NamedTuple):
-    """The mjx.Data fields that sensors and scoring read, taken from an MjData."""
+    """The mjx.Data fields that sensors and scoring read, taken from MjData (one or a batch)."""
 
     qpos: jax.Array
     sensordata: jax.Array
@@ -30,30 +39,84 @@ class MjView(NamedTuple):
     def of(cls, d: mujoco.MjData) -> MjView:
         return cls(*(jnp.asarray(getattr(d, f)) for f in cls._fields))
 
+    @classmethod
+    def stack(cls, ds: Sequence[mujoco.MjData]) -> MjView:
+        return cls(*(jnp.asarray(np.stack([getattr(d, f) for d in ds])) for f in cls._fields))
+
+
+def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, first: jax.Array):
+    """Score the physics state that the last targets led to (not before the first cycle),
+    then this cycle's targets: one compiled program for the whole loop."""
+    scored, row = ep.finish(s, view, *pending)
+    s = jax.tree.map(lambda a, b: jnp.where(first, a, b), s, scored)
+    ctrl, z, info, obs = ep.control(s, params)
+    return s, row, (ctrl, info, obs), z
+
+
+class BatchDriver:
+    """Episodes of one Episode program on C MuJoCo; `scenes` are the model variants (each
+    episode names its row), compiled for impl 'mujoco' or any other impl (their MjModel)."""
+
+    def __init__(self, ep: Episode, scenes: Sequence[scene_mod.Scene], nthread: int | None = None):
+        self.ep = ep
+        self.scenes = list(scenes)
+        self.nthread = max(1, nthread or os.cpu_count() or 1)
+        self._init = jax.jit(jax.vmap(ep.init))
+        self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
+                                       in_axes=(0, 0, 0, 0, None)))
+
+    def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
+            models: Sequence[mujoco.MjModel] | None = None,
+            on_cycle: Callable[[int, EpisodeState, list[mujoco.MjData]], bool] | None = None):
+        """(final EpisodeState, log or None), both with a leading episode axis, as the MJX
+        program gives. `params` has a leading episode axis; `models` (one per episode)
+        replace the variants' MjModels (edited copies); `on_cycle(t, state, datas)` runs
+        after each cycle and stops the episodes early by returning True."""
+        ep, sc0 = self.ep, self.scenes[0]
+        episodes = np.asarray(episodes)
+        variants = [self.scenes[r] for r in rows]
+        models = [v.mj_model for v in variants] if models is None else list(models)
+        datas = [scene_mod.mj_reset(v) for v in variants]
+        ctrl0 = jnp.asarray(np.stack([v.ctrl0 for v in variants]))
+        view = MjView.stack(datas)
+        s = self._init(view, jnp.asarray(episodes), params, ctrl0)
+        shapes = jax.eval_shape(jax.vmap(lambda s, p: ep.control(s, p)), s, params)
+        pending = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), (shapes[0], shapes[2], shapes[3]))
+        s, _, pending, z = self._cycle(s, view, pending, params, jnp.asarray(True))
+        act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
+        shares = np.array_split(np.arange(len(datas)), min(self.nthread, len(datas)))
+        log = []
+        with ThreadPoolExecutor(len(shares)) as pool:
+            for t in range(ep.n_cycles):
+                targets, fixed = np.asarray(z), int(t < ep.schedule.fixed)
+
+                def physics(idx, targets=targets, fixed=fixed):
+                    for i in idx:
+                        d, m = datas[i], models[i]
+                        d.ctrl[act] = targets[i]
+                        d.eq_active[weld] = fixed
+                        for _ in range(substeps):
+                            mujoco.mj_step(m, d)
+
+                list(pool.map(physics, shares))
+                s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, jnp.asarray(False))
+                if with_log and t % ep.log_every == ep.log_every - 1:
+                    log.append(row)
+                if on_cycle is not None and on_cycle(t, s, datas):
+                    break
+        stacked = jax.tree.map(lambda *x: jnp.stack(x, axis=1), *log) if log else None
+        return s, stacked
+
 
 def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None,
                 on_cycle: Callable[[int, EpisodeState, mujoco.MjData], bool] | None = None):
-    """Returns (final EpisodeState, stacked log rows), as Episode.run does for MJX.
+    """One episode: (final EpisodeState, log with n_logs rows), as Episode.run does for MJX.
 
     `model`: a C MuJoCo model to step instead of the scene's (an edited copy, e.g. other
-    gravity); `on_cycle(t, state, data)` is called after every control cycle and stops the
-    episode early by returning True."""
-    sc = ep.scene
-    m = sc.mj_model if model is None else model
-    md = scene_mod.mj_reset(sc)
-    s = jax.jit(ep.init)(MjView.of(md), jnp.asarray(index), params)
-    control, finish = jax.jit(ep.control), jax.jit(ep.finish)
-    rows = []
-    for t in range(ep.n_cycles):
-        ctrl, z, info, obs = control(s, params)
-        md.ctrl[sc.index.actuators] = np.asarray(z)
-        md.eq_active[sc.index.hold_weld] = int(t < ep.schedule.fixed)
-        for _ in range(sc.cfg.sim.substeps):
-            mujoco.mj_step(m, md)
-        s, row = finish(s, MjView.of(md), ctrl, info, obs)
-        if t % ep.log_every == ep.log_every - 1:
-            rows.append(row)
-        if on_cycle is not None and on_cycle(t, s, md):
-            break
-    log = jax.tree.map(lambda *x: jnp.stack(x), *rows) if rows else None
-    return s, log
+    gravity); `on_cycle(t, state, data)` as in BatchDriver.run, for this one episode."""
+    one = lambda tree: jax.tree.map(lambda a: a[0], tree)  # noqa: E731
+    hook = None if on_cycle is None else (lambda t, s, ds: on_cycle(t, one(s), ds[0]))
+    driver = BatchDriver(ep, [ep.scene], nthread=1)
+    s, log = driver.run([index], jax.tree.map(lambda a: jnp.asarray(a)[None], params), [0], with_log=True,
+                        models=None if model is None else [model], on_cycle=hook)
+    return one(s), None if log is None else one(log)

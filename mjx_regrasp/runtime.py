@@ -1,6 +1,8 @@
 """The one place that turns an Episode into a compiled batch program: jit(vmap(run)) with
 the episode axis sharded over the devices, per-episode traced params, per-episode model
-variants (impl 'jax'), and a cache of compiled programs for notebooks and sweeps.
+variants (impl 'jax'), and a cache of compiled programs for notebooks and sweeps. With
+sim.impl = "mujoco" the same Program runs C MuJoCo physics on a thread pool around the
+same jitted, vmapped controller (mujoco_driver.BatchDriver).
 
     prog = runtime.program(variant_cfgs, padded=64, with_log=False, programs=cache)
     acc, log = runtime.execute(prog, episodes, params_rows, variant_rows)
@@ -24,13 +26,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import scene as scene_mod
 from .config import Config, ConfigError, is_traced, to_dict
 from .episode import Episode
 from .models import stack_models
+from .mujoco_driver import BatchDriver
 from .params import Params
 
 
@@ -42,11 +44,19 @@ def enable_compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def init_distributed(coordinator: str, num_processes: int, process_id: int) -> None:
+    """Join a run of several processes (before any other JAX call). Arrays made without a
+    device (mjx.put_model, jnp.asarray) then stay on this process's own first device: by
+    default JAX would put them on the first device of all, which belongs to process 0."""
+    jax.distributed.initialize(coordinator, num_processes=num_processes, process_id=process_id)
+    jax.config.update("jax_default_device", jax.local_devices()[0])
+
+
 def episode_sharding(impl: str) -> NamedSharding | None:
-    """Shard the episode (leading) axis over every device: one Mesh axis, NamedSharding
-    under jit (not pmap). None on a single device. Multi-host: call
-    jax.distributed.initialize() first and jax.devices() spans all hosts."""
-    devices = jax.devices()
+    """Shard the episode (leading) axis over this process's devices: one Mesh axis,
+    NamedSharding under jit (not pmap). None on a single device. Several processes each
+    run their own part of a chunk on their own devices (sweep.run_sweep gathers them)."""
+    devices = jax.local_devices()
     if len(devices) == 1:
         return None
     if impl == "warp":
@@ -55,8 +65,9 @@ def episode_sharding(impl: str) -> NamedSharding | None:
 
 
 def padded_size(n: int, n_devices: int | None = None) -> int:
-    """n rounded up to a multiple of the device count (every device gets as many episodes)."""
-    d = len(jax.devices()) if n_devices is None else n_devices
+    """n rounded up to a multiple of this process's device count (every device gets as many
+    episodes)."""
+    d = jax.local_device_count() if n_devices is None else n_devices
     return -(-max(n, 1) // d) * d
 
 
@@ -72,12 +83,14 @@ def static_values(cfg: Config) -> dict[str, Any]:
     return {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
 
 
-def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: int | None = None) -> str:
+def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: int | None = None,
+                start: str = "stacked") -> str:
     """What a compiled program depends on: the non-traced config of every model variant in
     order (the first one's sim, gait, episode... are the group's), the batch shape, whether
-    it returns the log, and the device count."""
+    it returns the log, how episodes start, and the device count."""
     return json.dumps({"variants": [static_values(c) for c in variants], "padded": padded, "log": with_log,
-                       "devices": len(jax.devices()) if n_devices is None else n_devices}, sort_keys=True)
+                       "start": start, "devices": jax.local_device_count() if n_devices is None else n_devices},
+                      sort_keys=True)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -90,18 +103,35 @@ class Program:
     with_log: bool
     fn: Callable
     inputs: Callable[[list[int]], tuple]
+    shared_params: bool = False  # params without a leading episode axis, one set for all
 
 
-def build_program(variants: list[Config], padded: int, with_log: bool) -> Program:
+START = ("stacked", "reset")  # "reset": params shared by the batch (one Params, no leading axis)
+
+
+def build_program(variants: list[Config], padded: int, with_log: bool, start: str = "stacked") -> Program:
     """Compile-ready program for model variants of one static config.
 
-    jax: every variant (object/grasp values) is compiled by MuJoCo and stacked; each episode
-    builds its initial grasp from its own model. warp: one model (variants are grouped)."""
+    jax, start="stacked": every variant (object/grasp values) is compiled by MuJoCo and
+    stacked; each episode builds its initial grasp from its own model inside the program
+    (sweeps). start="reset" (one variant, `run_batch`): the initial grasps come from
+    scene.reset as an input, the scene's model is the program's. warp: one model, reset."""
+    if start not in START:
+        raise ValueError(f"start: expected one of {START}, got {start!r}")
     cfg = variants[0]
+    if cfg.sim.impl == "mujoco":
+        scenes = [scene_mod.make_scene(c) for c in variants]
+        driver = BatchDriver(Episode(scenes[0], cfg), scenes)
+
+        def run_c(e, p, rows):
+            s, log = driver.run(e, p, rows, with_log)
+            return s.acc, log
+
+        return Program(cfg, driver.ep, padded, with_log, run_c, lambda rows: (list(rows),))
     shard = episode_sharding(cfg.sim.impl)
     put = (lambda x: x) if shard is None else (lambda x: jax.device_put(x, shard))
     keep = (lambda s, log: (s.acc, log)) if with_log else (lambda s, log: (s.acc, None))
-    if cfg.sim.impl != "jax":
+    if cfg.sim.impl != "jax" or start == "reset":
         if len(variants) > 1:
             raise ConfigError(f"sim.impl={cfg.sim.impl!r}: model variants cannot share one program")
         sc = scene_mod.make_scene(cfg)
@@ -111,8 +141,15 @@ def build_program(variants: list[Config], padded: int, with_log: bool) -> Progra
             return keep(*ep.run(d, e, p))
 
         d0 = put(scene_mod.reset(sc, padded))
-        fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
-        return Program(cfg, ep, padded, with_log, fn, lambda _rows: (d0,))
+        # run_batch's form (start="reset"): one Params for the whole batch, as it has always
+        # been; per-episode params vmapped here made the fig5 program (batch 64, 1200
+        # cycles, logged every cycle) deadlock in jaxlib's batched LAPACK Cholesky on the
+        # 2-core CPU (jax 0.10.2; every thread idle, twice)
+        in_p = None if start == "reset" else 0
+        fn = jax.jit(jax.vmap(run_one, in_axes=(0, in_p, 0)),
+                     in_shardings=None if shard is None else (shard, None if in_p is None else shard, shard),
+                     out_shardings=shard)
+        return Program(cfg, ep, padded, with_log, fn, lambda _rows: (d0,), shared_params=start == "reset")
     scenes = [scene_mod.make_scene(c) for c in variants]
     models = stack_models(scenes)
     sc = scenes[0]
@@ -127,31 +164,30 @@ def build_program(variants: list[Config], padded: int, with_log: bool) -> Progra
     return Program(cfg, ep, padded, with_log, fn, lambda rows: put(models.select(rows)))
 
 
-def program(variants: list[Config], padded: int, with_log: bool, programs: dict | None = None) -> Program:
+def program(variants: list[Config], padded: int, with_log: bool, programs: dict | None = None,
+            start: str = "stacked") -> Program:
     """programs[key] if a program with the same key was built before, else a new one (kept
     in `programs` when it is a dict)."""
-    key = program_key(variants, padded, with_log)
+    key = program_key(variants, padded, with_log, start=start)
     prog = None if programs is None else programs.get(key)
     if prog is None:
-        prog = build_program(variants, padded, with_log)
+        prog = build_program(variants, padded, with_log, start)
         if programs is not None:
             programs[key] = prog
     return prog
 
 
 def execute(prog: Program, episodes, params: Params, variant_rows: list[int]):
-    """Run up to `prog.padded` episodes: indices (n,), params with leading axis n, the model
-    variant of each. Pads to the program's shape (repeating the last episode) and trims
-    back; returns (accumulators, log or None) as numpy-backed arrays of n rows."""
+    """Run up to `prog.padded` episodes: indices (n,), params with leading axis n (one set
+    without it where `prog.shared_params`), the model variant of each. Pads to the program's
+    shape (repeating the last episode) and trims back; returns (accumulators, log or None)
+    as numpy arrays of n rows."""
     episodes = np.asarray(episodes)
     n = len(episodes)
     if not 0 < n <= prog.padded:
         raise ValueError(f"execute: {n} episodes for a program of {prog.padded}")
     pad = np.concatenate([np.arange(n), np.full(prog.padded - n, n - 1)]).astype(int)
     rows = [variant_rows[i] for i in pad]
-    p = jax.tree.map(lambda a: jnp.asarray(a)[pad], params)
-    out = prog.fn(jnp.asarray(episodes[pad]), p, *prog.inputs(rows))
-    if jax.process_count() > 1:  # multi-host: every process computes its shards; gather them
-        out = multihost_utils.process_allgather(out, tiled=True)
-    out = jax.block_until_ready(out)
+    p = params if prog.shared_params else jax.tree.map(lambda a: jnp.asarray(a)[pad], params)
+    out = jax.block_until_ready(prog.fn(jnp.asarray(episodes[pad]), p, *prog.inputs(rows)))
     return jax.tree.map(lambda a: np.asarray(a)[:n], out)

@@ -1,4 +1,5 @@
-"""The simulated world: hand + sphere in C MuJoCo and MJX (impl 'jax' or 'warp').
+"""The simulated world: hand + sphere in C MuJoCo and MJX (impl 'jax' or 'warp'; impl
+'mujoco' keeps the C MuJoCo model alone, `Scene.model` is None).
 
 `make_scene(cfg)` compiles the MJCF with the configured object (through MjSpec, no XML
 editing), solves the initial grasp (the paper's phase 1 assumes the grasp points known),
@@ -220,7 +221,7 @@ class Scene:
 
     cfg: Config
     mj_model: mujoco.MjModel
-    model: mjx.Model
+    model: mjx.Model | None  # None for sim.impl = "mujoco"
     kin: kinematics.HandKinematics
     index: SceneIndex
     qpos0: np.ndarray  # (nq,) initial grasp (fingertips touching the object)
@@ -247,7 +248,9 @@ def make_scene(cfg: Config, path: Path | None = None) -> Scene:
     qpos0 = m.qpos0.copy()
     qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(z_touch)))
     check_link_clearance(cfg, m, qpos0)
-    model = mjx.put_model(m, impl=cfg.sim.impl)
+    # this process's own device (several processes: the first device of all is process 0's)
+    device = jax.local_devices()[0]
+    model = None if cfg.sim.impl == "mujoco" else mjx.put_model(m, device=device, impl=cfg.sim.impl)
     return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=z_press)
 
 
@@ -277,6 +280,8 @@ def initial_data(scene: Scene, model: mjx.Model | None = None, qpos0=None, ctrl0
 def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
     """Initial grasp with the object welded; `batch` adds a leading episode axis."""
     n = 1 if batch is None else batch
+    if scene.model is None:
+        raise ModelError("reset: sim.impl='mujoco' has no MJX model; use mj_reset (C MuJoCo)")
     if n < 1:
         raise ValueError(f"batch: expected >= 1, got {batch}")
     kwargs = {}

@@ -15,10 +15,12 @@ from pathlib import Path
 import jax
 import numpy as np
 import pandas as pd
+from jax.experimental import multihost_utils
 from tqdm import tqdm
 
 from . import params as params_mod
 from . import runtime, stats, store
+from .config import ConfigError
 from .episode import metrics
 from .sweep_spec import (
     SweepSpec,
@@ -31,41 +33,80 @@ from .sweep_spec import (
 )
 
 
+def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs) -> tuple[dict, int, list[bool]]:
+    """Process 0 alone reads and prepares the store; every process gets the same plan
+    (chunk size, which chunks are done). A refusal on process 0 stops every process."""
+    leader, multi = jax.process_index() == 0, jax.process_count() > 1
+    manifest, error, chunk_size, done = {}, None, 0, []
+    if leader:
+        try:
+            manifest = store.prepare_dir(out, resume, spec.as_dict())
+            backend, n_dev = jax.default_backend(), jax.local_device_count() * jax.process_count()
+            chunk_size = resolve_chunk_size(spec, manifest, backend, n_dev)
+            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size)
+            done = [(out / "chunks" / c.name).is_file() for c in chunks]
+        except ConfigError as e:
+            error = e
+    if multi:
+        head = multihost_utils.broadcast_one_to_all(np.array([error is not None, chunk_size, len(done)]))
+        if head[0]:
+            if leader:
+                raise error
+            raise ConfigError(f"process 0 refused the store {out} (its message says why)")
+        chunk_size, n = int(head[1]), int(head[2])
+        flags = np.array(done if leader else [False] * n, dtype=np.int32)
+        done = [bool(x) for x in multihost_utils.broadcast_one_to_all(flags)] if n else []
+    elif error is not None:
+        raise error
+    return manifest, chunk_size, done
+
+
+def _gather_parts(tree, n: int, part: int):
+    """Every process's `part` rows (the first `n` real, the rest padding) into n rows on all."""
+    gathered = multihost_utils.process_allgather(tree)  # (processes, part, ...)
+    return jax.tree.map(lambda a: np.asarray(a).reshape(-1, *a.shape[2:])[:n], gathered)
+
+
 def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
               after_chunk=None, programs: dict | None = None) -> Path:
     """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook.
 
     `programs`: a dict the caller keeps between calls in one process (a notebook, a test
     module): a group whose program is unchanged (runtime.program_key: same non-traced
-    config, model variants, chunk shape and devices) reuses its compiled program."""
+    config, model variants, chunk shape and devices) reuses its compiled program.
+
+    Several processes (jax.distributed initialised, e.g. `--coordinator`): process 0 alone
+    prepares and writes the store; each chunk's episodes are split over the processes, each
+    computes its part on its own devices, and the parts are gathered to process 0."""
     out = Path(out)
+    leader, n_proc, rank = jax.process_index() == 0, jax.process_count(), jax.process_index()
     pts = points(spec)
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
-    manifest = store.prepare_dir(out, resume, spec.as_dict())
-    n_dev = len(jax.devices())
-    chunk_size = resolve_chunk_size(spec, manifest, jax.default_backend(), n_dev)
+    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs)
     group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size)
-    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    done = {c.name for c, d in zip(chunks, done_flags) if d}
     started = store.now()
-    manifest = manifest or {
-        "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, **store.provenance(), "started": started,
-        "chunks_total": len(chunks), "chunks_done": [], "chunk_size_resolved": chunk_size,
-        "compile_groups": len(group_points),
-    }
-    manifest.setdefault("resumed", [])
-    if resume:
-        manifest["resumed"].append(started)
-    done = {c.name for c in chunks if (out / "chunks" / c.name).is_file()}
-    manifest["chunks_done"] = sorted(done)
-    store.write_json(out / "manifest.json", manifest)
+    if leader:
+        (out / "chunks").mkdir(parents=True, exist_ok=True)
+        manifest = manifest or {
+            "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, **store.provenance(),
+            "processes": n_proc, "started": started, "chunks_total": len(chunks), "chunks_done": [],
+            "chunk_size_resolved": chunk_size, "compile_groups": len(group_points),
+        }
+        manifest.setdefault("resumed", [])
+        if resume:
+            manifest["resumed"].append(started)
+        manifest["chunks_done"] = sorted(done)
+        store.write_json(out / "manifest.json", manifest)
     axis_keys = list(pts[0].keys()) if pts else []
     todo = [c for c in chunks if c.name not in done]
     total = sum(len(c.episodes) for c in chunks)
-    bar = tqdm(total=total, initial=total - sum(len(c.episodes) for c in todo), unit="ep", disable=not progress,
-               desc=spec.name)
-    # one shape for every chunk (one compile per group), no larger than the longest chunk
-    # needs, and the same number of episodes on every device
-    padded = runtime.padded_size(max((len(c.episodes) for c in chunks), default=1), n_dev)
+    bar = tqdm(total=total, initial=total - sum(len(c.episodes) for c in todo), unit="ep",
+               disable=not (progress and leader), desc=spec.name)
+    # one shape for every chunk (one compile per group): each process's part of the longest
+    # chunk, the same number of episodes on each of its devices
+    part = -(-max((len(c.episodes) for c in chunks), default=1) // n_proc)
+    padded = runtime.padded_size(part)
     point_params = params_mod.stack([params_mod.from_config(c) for c in cfgs])  # leading axis: points
     signatures = [model_signature(p) for p in pts]
     group_progs: dict[int, tuple[runtime.Program, dict]] = {}
@@ -76,13 +117,17 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             group_progs[g] = (runtime.program(variants, padded, False, programs), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
-        point_ids = np.array([p for p, _ in pairs])
-        acc, _ = runtime.execute(prog, [e for _, e in pairs], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[signatures[p]] for p, _ in pairs])
-        if jax.process_index() != 0:  # only the first process writes the store
-            bar.update(len(pairs))
+        mine = pairs[rank * part:(rank + 1) * part] or pairs[-1:]  # a process with no real rows pads
+        point_ids = np.array([p for p, _ in mine])
+        acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
+                                 [rows[signatures[p]] for p, _ in mine])
+        if n_proc > 1:
+            acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
+            acc = _gather_parts(acc, len(pairs), part)
+        if not leader:  # only the first process writes the store
             continue
         m = metrics(acc, prog.cfg)
+        point_ids = np.array([p for p, _ in pairs])
         df = pd.DataFrame({"point": point_ids, "episode": [e for _, e in pairs], "seed": spec.seed})
         for k in axis_keys:
             df[k] = [pts[p][k] for p, _ in pairs]
@@ -95,10 +140,12 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         if after_chunk is not None:
             after_chunk(n_chunk)
     bar.close()
-    if jax.process_index() == 0:
+    if leader:
         finalize(out, axis_keys)
         manifest["finished"] = store.now()
         store.write_json(out / "manifest.json", manifest)
+    if n_proc > 1:
+        multihost_utils.sync_global_devices("mjx_regrasp.sweep finished")
     return out
 
 

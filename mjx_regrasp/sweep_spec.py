@@ -22,7 +22,7 @@ Sweep file (TOML):
 
 Traced keys (config.py's `traced=True` fields: controller.*, noise.*, explore.* but N_max,
 estimator and filter) are batched with vmap: all their points share one compile. Model keys
-(object.*, grasp.*) are batched too when sim.impl = "jax": each distinct model is compiled
+(object.*, grasp.*) are batched too when sim.impl is "jax" or "mujoco": each distinct model is compiled
 by MuJoCo on the host and its differing mjx.Model leaves are stacked (models.ModelStack).
 Any other key (gait, sim, episode; explore.max_cycles, estimator, filter) changes the
 compiled program: points are grouped by those values, one compile per group. With
@@ -51,6 +51,7 @@ import numpy as np
 from .config import ConfigError, config_from_dict, is_traced, merge_overrides, read_toml, sections
 
 MODEL_SECTIONS = ("object", "grasp")
+MODEL_BATCHED_IMPLS = ("jax", "mujoco")  # warp: one model per compiled program
 SEED_KEY = "episode.seed"  # set from the sweep file's `seed` for every point
 
 
@@ -267,7 +268,7 @@ def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None,
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(pts):
         impl = cfgs[i].sim.impl if cfgs is not None else point_config(spec, p).sim.impl
-        groups.setdefault(static_signature(p, model_batched=impl == "jax"), []).append(i)
+        groups.setdefault(static_signature(p, model_batched=impl in MODEL_BATCHED_IMPLS), []).append(i)
     group_points = list(groups.values())
     chunks = []
     for g, idx in enumerate(group_points):

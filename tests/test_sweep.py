@@ -159,3 +159,32 @@ def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_r
     assert json.loads((out / "manifest.json").read_text())["devices"] == 2
     got = pd.read_parquet(out / "episodes.parquet")
     _assert_equivalent(got, ref)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_share_one_store_and_agree_with_one(tmp_path, reference_run):
+    """The multi-host command line, as two local processes (jax.distributed over Gloo) with
+    one shared --out: process 0 alone creates and writes the store, each process computes
+    its half of every chunk; the episodes equal a one-process run within the float32
+    tolerances (each process runs a smaller batch)."""
+    ref, _ = reference_run
+    f = tmp_path / "s.toml"
+    f.write_text(tomli_w.dumps(_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
+    out = tmp_path / "store"
+    port = _free_port()
+    cmd = [sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress",
+           "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id"]
+    procs = [subprocess.Popen(cmd + [str(i)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for i in range(2)]
+    logs = [p.communicate(timeout=600)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], logs[0][-1500:] + logs[1][-1500:]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["processes"] == 2 and len(manifest["chunks_done"]) == manifest["chunks_total"]
+    _assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
