@@ -44,7 +44,7 @@ def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: di
     """
     idx = np.arange(cfg.episode.batch if batch is None else batch) if episodes is None else np.asarray(episodes)
     # the form run_batch has always had: initial grasps from scene.reset, one Params for
-    # the batch (runtime.build_program says why)
+    # the batch
     prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs, start="reset")
     t0 = time.perf_counter()
     acc, log = runtime.execute(prog, idx, params_mod.from_config(cfg), [0] * len(idx))

@@ -142,9 +142,7 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
 
         d0 = put(scene_mod.reset(sc, padded))
         # run_batch's form (start="reset"): one Params for the whole batch, as it has always
-        # been; per-episode params vmapped here made the fig5 program (batch 64, 1200
-        # cycles, logged every cycle) deadlock in jaxlib's batched LAPACK Cholesky on the
-        # 2-core CPU (jax 0.10.2; every thread idle, twice)
+        # been (a notebook's traced change still reuses the program)
         in_p = None if start == "reset" else 0
         fn = jax.jit(jax.vmap(run_one, in_axes=(0, in_p, 0)),
                      in_shardings=None if shard is None else (shard, None if in_p is None else shard, shard),

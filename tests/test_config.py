@@ -44,7 +44,7 @@ def test_ints_are_accepted_for_floats():
         ("object.radius_m='big'", "object.radius_m: expected a number"),
         ("noise.force_std_n=-0.1", "noise.force_std_n: expected >= 0.0"),
         ("noise.contact_pos_std_m=nan", "noise.contact_pos_std_m: expected a finite number"),
-        ("sim.impl='cuda'", "sim.impl: expected one of ['jax', 'warp']"),
+        ("sim.impl='cuda'", "sim.impl: expected one of ['jax', 'warp', 'mujoco']"),
         ("sim.substeps=2.5", "sim.substeps: expected an integer"),
         ("hold.batch=0", "hold.batch: expected >= 1"),
         ("grasp.azimuth_rad=[1.0, 2.0]", "grasp.azimuth_rad: expected a list of 4 values"),

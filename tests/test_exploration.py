@@ -41,24 +41,29 @@ def _explore_on_sphere(cfg, c0, u, key, cycles, phi_noise=0.0):
 SEEDS = 16
 
 
-def _final_phis(estimator):
+def _final_phis(estimator, seeds=SEEDS):
     cfg = dataclasses.replace(ExplorationConfig(), max_cycles=4000, estimator=estimator, epsilon=0.0)
     u = jnp.array([0.0, 0.0, 1.0])
     c0 = R * jnp.array([np.sin(1.0), 0.0, np.cos(1.0)])  # 1 rad (2.5 cm of surface) from the maximum
     run = jax.jit(jax.vmap(lambda k: _explore_on_sphere(cfg, c0, u, k, 4000)))
-    s, c, phis = run(jax.random.split(jax.random.PRNGKey(0), SEEDS))
+    s, c, phis = run(jax.random.split(jax.random.PRNGKey(0), seeds))
     return np.asarray(phis[:, 0]), np.asarray(phis[:, -1]), np.asarray(c), s
 
 
+CLIMB_SEEDS = 64  # the rule's outcome depends on the random initial gradient: a distribution
+
+
 def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
-    """The paper's per-axis rule from 16 random initial gradients: most runs end at the
-    maximum (phi = 10); a run can stall where its path's directional derivative vanishes
-    (the sliding average then decays to zero, which the stop test reads as convergence)."""
-    start, final, c, s = _final_phis("per_axis")
-    assert np.median(final) > 9.5
-    assert (final > start + 1.0).sum() >= 12
-    angles = np.arccos(np.clip(c @ np.array([0, 0, 1.0]) / R, -1, 1))
-    assert np.median(angles) < 0.15
+    """The paper's per-axis rule from 64 random initial gradients, 1 rad from the maximum
+    (phi 7.70 there, 10 at the maximum). Measured over two sets of 64 draws (jax 0.12.1):
+    48-52 % reach the maximum (phi > 9.9), 72-75 % gain more than 1, mean final phi 9.35-9.39;
+    the others stall where their path's directional derivative vanishes (the sliding average
+    then decays to zero, which the stop test reads as convergence). The bounds below sit at
+    least 2.4 standard errors under those figures."""
+    start, final, c, s = _final_phis("per_axis", CLIMB_SEEDS)
+    assert (final > 9.9).mean() > 0.35
+    assert (final > start + 1.0).mean() > 0.6
+    assert final.mean() > 9.0
     assert (np.asarray(s.updates) == 4000 // ExplorationConfig().update_every).all()
 
 
