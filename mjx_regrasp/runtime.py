@@ -33,7 +33,7 @@ from .config import Config, ConfigError, is_traced, to_dict
 from .episode import Episode
 from .models import stack_models
 from .mujoco_driver import BatchDriver
-from .params import Params
+from .params import Params, broadcast
 
 
 def enable_compilation_cache() -> None:
@@ -123,11 +123,13 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
         scenes = [scene_mod.make_scene(c) for c in variants]
         driver = BatchDriver(Episode(scenes[0], cfg), scenes)
 
+        shared = start == "reset"  # run_batch's form: one Params for the batch
+
         def run_c(e, p, rows):
-            s, log = driver.run(e, p, rows, with_log)
+            s, log = driver.run(e, broadcast(p, len(e)) if shared else p, rows, with_log)
             return s.acc, log
 
-        return Program(cfg, driver.ep, padded, with_log, run_c, lambda rows: (list(rows),))
+        return Program(cfg, driver.ep, padded, with_log, run_c, lambda rows: (list(rows),), shared_params=shared)
     shard = episode_sharding(cfg.sim.impl)
     put = (lambda x: x) if shard is None else (lambda x: jax.device_put(x, shard))
     keep = (lambda s, log: (s.acc, log)) if with_log else (lambda s, log: (s.acc, None))

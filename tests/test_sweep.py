@@ -188,3 +188,18 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, reference_ru
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["processes"] == 2 and len(manifest["chunks_done"]) == manifest["chunks_total"]
     _assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
+
+
+@pytest.mark.parametrize("impl", ["mujoco", "warp"])
+def test_every_backend_gives_the_same_episodes(tmp_path, reference_run, impl, request):
+    """The same sweep on C MuJoCo (sim.impl = "mujoco": float64 physics on a thread pool,
+    the same batched controller) and on MJX-Warp equals the MJX-JAX run episode by episode
+    within the float32 tolerances above (measured on the smoke sweep: C MuJoCo vs MJX-JAX
+    within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS)."""
+    if impl == "warp":
+        request.getfixturevalue("warp_scene")  # skips (or, in CI, fails) without warp-lang
+    ref, _ = reference_run
+    spec = _spec(base=TINY_BASE | {"sim": {"impl": impl}})
+    out = tmp_path / "store"
+    sweep.run_sweep(spec, out, progress=False)
+    _assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
