@@ -2,6 +2,7 @@
 visit, short phases), so behaviour is checked at a fraction of the compile and run time."""
 
 from mjx_regrasp.config import merge_overrides
+from mjx_regrasp.sweep_spec import parse_sweep
 
 # one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`)
 TINY = ["gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
@@ -17,3 +18,10 @@ POSITION_BOUND_M = 1e-3  # the paper: < 0.1 cm
 ORIENTATION_BOUND_RAD = 0.01  # the paper: < 0.01 rad
 ROTATION_TOL_RAD = 0.00873  # 0.5 deg: achieved vs commanded 4 x 5 deg
 FORCE_RMS_MAX_N = 0.2  # planned vs true normal force of the passive fingers
+
+
+def tiny_spec(**kw):
+    """The tests' reference sweep: TINY episodes, 2 kp_pos points x 3 episodes, chunks of 2."""
+    d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
+         "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
+    return parse_sweep(d | kw)

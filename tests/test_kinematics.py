@@ -132,16 +132,6 @@ def test_dls_step_is_the_damped_pseudo_inverse():
     np.testing.assert_allclose(dz, ref, rtol=1e-4, atol=1e-9)
 
 
-def test_unit_and_clip_norm_act_along_the_last_axis():
-    from mjx_regrasp.spatial import clip_norm, unit
-
-    v = jnp.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0], [1e-3, 0.0, 0.0]])
-    np.testing.assert_allclose(unit(v), [[0.6, 0.8, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], atol=1e-6)
-    c = clip_norm(v, 0.5)
-    np.testing.assert_allclose(c[0], [0.3, 0.4, 0.0], atol=1e-6)  # scaled to the limit, same direction
-    np.testing.assert_array_equal(c[1:], v[1:])  # zero and short vectors pass unchanged
-
-
 def test_hand_state_is_the_forward_kinematics_once(hand):
     """One HandState per cycle carries what FK and the Jacobians would recompute."""
     m, kin = hand

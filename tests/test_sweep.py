@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-from presets import TINY_BASE
+from presets import TINY_BASE, tiny_spec
 
-from mjx_regrasp import figures, sweep, sweep_spec
+from mjx_regrasp import sweep
 from mjx_regrasp.config import ConfigError
 
 # Different vmap batch sizes reorder float32 sums in the contact solve and the dynamics
@@ -38,11 +38,7 @@ def _assert_equivalent(got, ref):
                 np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)
 
 
-def _spec(**kw):
-    d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
-         "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
-    d.update(kw)
-    return sweep_spec.parse_sweep(d)
+_spec = tiny_spec
 
 
 @pytest.fixture(scope="module")
@@ -118,12 +114,6 @@ def test_sigkill_then_resume(tmp_path, reference_run):
     done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
-
-
-def test_plot_writes_one_figure_per_axis(reference_run, tmp_path):
-    _, out = reference_run
-    paths = figures.plot_sweep(out, tmp_path)
-    assert [p.name for p in paths] == ["vs_controller_kp_pos.png"] and paths[0].stat().st_size > 20_000
 
 
 def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, reference_run):

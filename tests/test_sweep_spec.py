@@ -4,18 +4,13 @@ the shipped files, and the one override syntax."""
 from pathlib import Path
 
 import pytest
-from presets import TINY_BASE
+from presets import TINY_BASE, tiny_spec
 
 from mjx_regrasp import sweep_spec
 from mjx_regrasp.cli import main
 from mjx_regrasp.config import ConfigError
 
-
-def _spec(**kw):
-    d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
-         "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
-    d.update(kw)
-    return sweep_spec.parse_sweep(d)
+_spec = tiny_spec
 
 
 def test_points_grid_and_random_are_deterministic():
