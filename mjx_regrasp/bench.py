@@ -207,7 +207,8 @@ def table(rows: list[dict]) -> str:
                           f"of the ceiling")
             ctl = by.get(("controller", impl, b))
             if ctl:
-                per = {k: 1e6 * b / by[(k, impl, b)]["steps_per_s"] * r["substeps"]
+                # one control cycle of one episode, amortised over the batch
+                per = {k: 1e6 * r["substeps"] / by[(k, impl, b)]["steps_per_s"]
                        for k in ("ceiling", "controller", "closed_loop")}
                 shares[-1] += (f"; per control cycle and episode: physics {per['ceiling']:.2f} us, "
                                f"sensors+controller alone {per['controller']:.2f} us, "
