@@ -8,7 +8,6 @@ A bad key or value exits with code 2 and one message naming the key and what is 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
 from .render import render_scene
 from .runtime import enable_compilation_cache, init_distributed
 from .scene import ModelError
-from .store import fresh_dir, publish
+from .store import fresh_dir, publish, write_json
 from .sweep import run_sweep
 from .sweep_spec import load_sweep
 
@@ -31,9 +30,7 @@ from .sweep_spec import load_sweep
 def _hold(args) -> int:
     cfg = load_config(args.config, args.set)
     h = cfg.hold
-    out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and any(out.iterdir()):
-        raise ConfigError(f"--out {out} exists and is not empty; choose a new directory")
+    out = fresh_dir(args.out) if args.out else None
     enable_compilation_cache()
     t0 = time.perf_counter()
     sc = scene.make_scene(cfg)
@@ -72,8 +69,8 @@ def _hold(args) -> int:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         table.to_csv(out / "hold_summary.csv")
-        (out / "hold.json").write_text(json.dumps(
-            {"config": to_dict(cfg), "drift_m": drift.tolist(), "dropped": dropped.tolist(), "wall_s": wall}, indent=1))
+        write_json(out / "hold.json",
+                   {"config": to_dict(cfg), "drift_m": drift.tolist(), "dropped": dropped.tolist(), "wall_s": wall})
         print(f"wrote {out}/hold_summary.csv, {out}/hold.json")
     return 0
 

@@ -64,6 +64,17 @@ class BatchDriver:
         self._init = jax.jit(jax.vmap(ep.init))
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
                                        in_axes=(0, 0, 0, 0, None)))
+        self._no_pending: dict[int, tuple] = {}  # batch size -> zero (ctrl, info, obs) placeholders
+
+    def _placeholders(self, s: EpisodeState, params: Params) -> tuple:
+        """Zeros shaped like one cycle's (carry, info, observation), for the first call of
+        the loop program (which does not score them); traced once per batch size."""
+        n = len(s.t)
+        if n not in self._no_pending:
+            shapes = jax.eval_shape(jax.vmap(self.ep.control), s, params)
+            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype),
+                                               (shapes[0], shapes[2], shapes[3]))
+        return self._no_pending[n]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
             models: Sequence[mujoco.MjModel] | None = None,
@@ -80,9 +91,7 @@ class BatchDriver:
         ctrl0 = jnp.asarray(np.stack([v.ctrl0 for v in variants]))
         view = MjView.stack(datas)
         s = self._init(view, jnp.asarray(episodes), params, ctrl0)
-        shapes = jax.eval_shape(jax.vmap(lambda s, p: ep.control(s, p)), s, params)
-        pending = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), (shapes[0], shapes[2], shapes[3]))
-        s, _, pending, z = self._cycle(s, view, pending, params, jnp.asarray(True))
+        s, _, pending, z = self._cycle(s, view, self._placeholders(s, params), params, jnp.asarray(True))
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
         shares = np.array_split(np.arange(len(datas)), min(self.nthread, len(datas)))
         log = []
