@@ -16,7 +16,8 @@ rm -rf .gpu && mkdir -p .gpu/small .gpu/big
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
   --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
   --platform manylinux2014_x86_64 -d .gpu/big \
-  "mujoco==4.0.1" "mujoco-mjx==3.17.0" "warp-lang==1.20.1" "glfw" "pyopengl" "trimesh" "tqdm" "${@}"
+  "mujoco==4.0.1" "mujoco-core==4.0.1" "mujoco-studio==4.0.1" "mujoco-studio-wasm==4.0.1" "mujoco-mjx==3.17.0" \
+  "warp-lang==1.20.1" "glfw" "pyopengl" "trimesh" "tqdm" "etils" "absl-py" "fsspec" "zipp" "optax" "chex" "websockets" "${@}"
 n=0
 for whl in .gpu/big/*.whl; do
   if [ "$(stat -c %s "$whl")" -lt $((20 * 1024 * 1024)) ]; then mv "$whl" .gpu/small/; continue; fi

@@ -165,7 +165,9 @@ def bench_sequential(cfg: Config, repeats: int = 1) -> dict:
     return _row("sequential", "mujoco", 1, cfg, ep, first, run)
 
 
-def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=print) -> list[dict]:
+def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=print, on_rows=None) -> list[dict]:
+    """Every (mode, impl, batch) row; `on_rows(rows)` after each one (the CLI rewrites the results
+    file then, so a run stopped by a time limit keeps what it measured)."""
     bad = sorted(set(modes) - set(MODES))
     if bad:
         raise ConfigError(f"bench: unknown mode {bad[0]!r}; choose from {list(MODES)}")
@@ -183,8 +185,12 @@ def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=pri
                 for b in batches:
                     rows.append(bench_mjx(c, mode, b, repeats))
                     progress(format_row(rows[-1]))
+                    if on_rows:
+                        on_rows(rows)
         if mode in ("sequential", "mujoco_rollout"):
             progress(format_row(rows[-1]))
+            if on_rows:
+                on_rows(rows)
     return rows
 
 

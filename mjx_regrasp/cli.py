@@ -172,7 +172,8 @@ def _bench(args) -> int:
     cfg = load_config(args.config, args.set)
     enable_compilation_cache()
     print(f"bench on {jax.devices()[0].device_kind} ({jax.default_backend()}), {len(jax.devices())} device(s)")
-    rows = bench.run_bench(cfg, args.mode, args.impl, args.batch, args.repeats)
+    rows = bench.run_bench(cfg, args.mode, args.impl, args.batch, args.repeats,
+                           on_rows=lambda rows: bench.write_results(rows, args.set, Path(args.out)))
     path = bench.write_results(rows, args.set, Path(args.out))
     print(bench.table(rows))
     print(f"wrote {path}")
