@@ -85,8 +85,8 @@ def controller_fn(ep: Episode, n_cycles: int):
         s0 = ep.init(d, e, p)
 
         def cycle(s, t):
-            ctrl, z, _, _ = ep.control(s._replace(t=t), p)
-            return s._replace(ctrl=ctrl), z
+            dec, z = ep.control(s._replace(t=t), p)
+            return s._replace(ctrl=dec.ctrl, sensors=dec.sensors), z
 
         return jax.lax.scan(cycle, s0, jnp.arange(n_cycles))[1][-1]
 

@@ -162,16 +162,60 @@ class GraspConfig(_Section):
 
 @dataclasses.dataclass(frozen=True)
 class NoiseConfig(_Section):
-    """Gaussian sensor noise (the paper: 0.3 cm on contact positions, 0.1 on forces)."""
+    """The sensing a real hand has (sensors.py): white Gaussian noise (the paper: 0.3 cm on
+    contact positions, 0.1 N on forces), constant per-episode calibration biases (the paper's
+    "systematic deviations"), and a vision pose that arrives at its own rate and latency.
+
+    A bias's magnitude is set here; its direction (pose and tactile offsets: a uniform random
+    unit vector) or sign (each joint: +-) is drawn once per episode from the episode key."""
 
     _key = "noise"
     contact_pos_std_m: float = _field(0.003, 0.0, 0.05, traced=True)
     force_std_n: float = _field(0.1, 0.0, 5.0, traced=True)
-    object_pos_std_m: float = _field(0.0, 0.0, 0.05, traced=True)
-    object_rot_std_rad: float = _field(0.0, 0.0, 0.5, traced=True)
+    object_pos_std_m: float = _field(0.0, 0.0, 0.05, traced=True, doc="white noise of the vision position")
+    object_rot_std_rad: float = _field(0.0, 0.0, 0.5, traced=True, doc="white noise of the vision orientation")
     joint_angle_std_rad: float = _field(0.0, 0.0, 0.2, traced=True)
-    touch_threshold_n: float = _field(0.0, 0.0, 1.0, traced=True,
-                                      doc="a contact counts when its true normal force exceeds this")
+    touch_threshold_n: float = _field(0.2, 0.0, 1.0, traced=True,
+                                      doc="a contact is reported when the MEASURED normal force (noise "
+                                          "included) exceeds this; 2 sigma of the default force noise")
+    object_pos_bias_m: float = _field(0.0, 0.0, 0.05, traced=True, doc="constant offset of the vision position")
+    object_rot_bias_rad: float = _field(0.0, 0.0, 0.5, traced=True,
+                                        doc="constant offset of the vision orientation (body frame)")
+    joint_angle_bias_rad: float = _field(0.0, 0.0, 0.2, traced=True, doc="constant offset of every encoder")
+    contact_pos_bias_m: float = _field(0.0, 0.0, 0.02, traced=True,
+                                       doc="constant offset of each tactile position, fingertip frame")
+    vision_rate_hz: float = _field(1000.0, 0.0, 1e4, lo_open=True, traced=True,
+                                   doc="vision frames per second; at or above the control rate: every cycle")
+    vision_latency_cycles: int = _field(0, 0, 50, doc="control cycles from a frame's capture to its delivery "
+                                        "(sets a buffer: a new compile)")
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorConfig(_Section):
+    """Object-state estimation (estimation.py): an error-state Kalman filter on the object's
+    position and rotation vector, predicted by the rigid motion of the passive contacts and
+    corrected by the (noisy, late) vision pose. The std's are the filter's model of its
+    inputs, per control cycle for the prediction."""
+
+    _key = "estimator"
+    enabled: bool = _field(True, doc="false: the controller uses the latest vision frame as it is")
+    odometry: str = _field("tips", choices=("contacts", "tips", "none"),
+                           doc="prediction: rigid motion of the passive contact points (FK + tactile), of the "
+                               "passive fingertip centres (FK), or none (constant pose)")
+    learn_vision_noise: bool = _field(True, doc="measure the vision noise from the frames while the fixture "
+                                      "holds the object (else use vision_*_std)")
+    vision_pos_std_m: float = _field(0.001, 0.0, 0.1, lo_open=True, traced=True,
+                                     doc="the vision noise assumed before (or without) measuring it")
+    vision_rot_std_rad: float = _field(0.01, 0.0, 1.0, lo_open=True, traced=True)
+    vision_pos_std_min_m: float = _field(1e-5, 0.0, 0.1, lo_open=True, traced=True,
+                                         doc="floor of the measured vision noise")
+    vision_rot_std_min_rad: float = _field(1e-4, 0.0, 1.0, lo_open=True, traced=True)
+    odom_pos_std_m: float = _field(1e-5, 0.0, 0.01, lo_open=True, traced=True, doc="per cycle")
+    odom_rot_std_rad: float = _field(3e-4, 0.0, 0.1, lo_open=True, traced=True, doc="per cycle")
+    odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True, doc="initial std of the creep factors k (per palm axis)")
+    odom_scale_walk_std: float = _field(1e-3, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
+    gate_sigma: float = _field(0.0, 0.0, 100.0, traced=True,
+                               doc="drop a vision frame whose innovation exceeds this many sigma (0: never)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,8 +255,9 @@ class ExplorationConfig(_Section):
     _key = "explore"
     objective: str = _field("hierarchical", choices=("hierarchical", "superposition", "manipulability", "stability"),
                             traced=True)
-    stability_threshold: float = _field(0.5, 0.0, 1e6, traced=True,
-                                        doc="phi_s (normalised) above which phi_m is followed")
+    stability_threshold: float = _field(0.9, 0.0, 1e6, traced=True,
+                                        doc="phi_s, relative to the same three-finger set's value at release, "
+                                            "above which phi_m is followed (else phi_s)")
     superposition_weight: float = _field(0.5, 0.0, 1.0, traced=True, doc="weight of phi_m in the linear superposition")
     eta: float = _field(5e-5, 0.0, 1.0, traced=True, doc="gain: commanded contact speed (m/s) per unit gradient (1/m)")
     max_speed_m_s: float = _field(0.01, 0.0, 1.0, traced=True, doc="slide speed limit (the force loop must keep up)")
@@ -275,6 +320,7 @@ class Config(_Section):
     hold: HoldConfig = dataclasses.field(default_factory=HoldConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     explore: ExplorationConfig = dataclasses.field(default_factory=ExplorationConfig)
+    estimator: EstimatorConfig = dataclasses.field(default_factory=EstimatorConfig)
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
 

@@ -3,14 +3,17 @@
 Per control cycle, as the paper's block diagram (and `Controller.step`) reads:
 
     gait phase -> hand state (FK of the measured joints, once) -> contact estimate
+    -> object-state estimate (odometry of the passive contacts + vision, estimation.py)
     -> force plan (blended between the four- and three-finger plans while a finger
        relaxes or regrips) -> eq. 1 displacements toward the target pose
     -> grasp quality -> Algorithm 1 for the active finger during EXPLORE
     -> RETURN path for the relaxed finger (gait.reposition only)
     -> composite position/force command -> DLS IK -> servo targets
 
-It never receives mjx.Data or anything about the object but its tracked pose, and this
-module's imports never load the simulator (tests/test_architecture.py).
+It never receives mjx.Data or anything about the object but what its sensors read, and
+this module's imports never load the simulator (tests/test_architecture.py). Eq. 1, the
+reference pose and RETURN use the estimated object pose (`estimator.enabled`; else the
+latest vision frame as it is).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import exploration, gait, grasp_quality, local_controller, reposition
+from . import estimation, exploration, gait, grasp_quality, local_controller, reposition
 from . import kinematics as K
 from .config import FINGERS, Config
 from .force_planner import ForcePlan, plan
@@ -34,8 +37,10 @@ X_AXIS = (1.0, 0.0, 0.0)  # the paper rotates about the object's own x axis
 class ControllerCarry(NamedTuple):
     local: local_controller.ControllerState
     explore: exploration.ExploreState
-    ref_pos_m: jax.Array  # (3,) tracked object pose at release: "rotate in place"
+    estimator: estimation.EstimatorState
+    ref_pos_m: jax.Array  # (3,) believed object pose at release: "rotate in place"
     ref_quat: jax.Array  # (4,)
+    phi_s_ref: jax.Array  # (4,) phi_s of each three-finger set (all but finger i) at release
     release: reposition.ReleaseMemory  # fingertip directions at release (kept with gait.reposition)
 
 
@@ -49,10 +54,15 @@ class ControlInfo(NamedTuple):
     target_pos_m: jax.Array  # (3,)
     target_quat: jax.Array  # (4,)
     phi_m: jax.Array  # (4,) manipulability of each finger (normalised)
-    phi_s: jax.Array  # stability of the next passive set (normalised)
+    phi_s: jax.Array  # stability of the next passive set, relative to its value at release
     sigma_min: jax.Array
     phi: jax.Array  # the explored objective
+    stability_branch: jax.Array  # () bool: the objective follows phi_s this cycle
     explore: exploration.ExploreState
+    object_pos_m: jax.Array  # (3,) the pose the controller used (estimate or vision)
+    object_quat: jax.Array  # (4,)
+    odom_scale: jax.Array  # () the estimator's creep factor k
+    odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle (palm frame)
 
 
 class Quality(NamedTuple):
@@ -60,6 +70,8 @@ class Quality(NamedTuple):
     phi_s: jax.Array
     sigma_min: jax.Array
     phi: jax.Array  # the objective Algorithm 1 follows for the active finger
+    stability_branch: jax.Array  # () bool
+    phi_s_sets: jax.Array  # (4,) raw phi_s of every three-finger set (for the reference)
 
 
 class PoseTargets(NamedTuple):
@@ -86,8 +98,9 @@ class Controller:
 
     def init(self, z0: jax.Array, obs: Observation, params: Params) -> ControllerCarry:
         ex = exploration.init(self.cfg.explore, params.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
-        return ControllerCarry(local=local_controller.init(z0), explore=ex, ref_pos_m=obs.object_pos_m,
-                               ref_quat=obs.object_quat, release=reposition.init())
+        es = estimation.init(obs, params.estimator, self.cfg.noise.vision_latency_cycles)
+        return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es, ref_pos_m=obs.object_pos_m,
+                               ref_quat=obs.object_quat, phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init())
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
              params: Params) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
@@ -95,29 +108,50 @@ class Controller:
         ph = gait.at(self.schedule, t)
         hand = K.hand_state(self.kin, obs.joint_pos_rad)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs, hand)
+        fixed = ph.phase == gait.FIXED
+        es, obj_pos, obj_quat = self.estimate_object(c.estimator, obs, ph, hand, est, params)
         fplan = self.force_plan(est, ph, params)
-        pose = self.pose_targets(c, obs, ph, est)
-        q = self.quality(hand, est, ph, params)
-        ex, slide = self.explore(c.explore, ph, q.phi, est, key, params.explore)
+        if self.cfg.estimator.enabled:  # the filter's reference, corrected by every later frame
+            c = c._replace(ref_pos_m=es.ref_pos_m, ref_quat=es.ref_quat)
+        pose = self.pose_targets(c, obj_pos, obj_quat, ph, est)
+        q = self.quality(hand, est, ph, c.phi_s_ref, params)
+        phi_s_ref = jnp.where(fixed, q.phi_s_sets, c.phi_s_ref)
+        ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
         release = c.release
         dx_return = jnp.zeros((len(FINGERS), 3))
         returning = jnp.zeros(len(FINGERS), bool)
         if self.cfg.gait.reposition:
-            release = reposition.remember(release, ph.phase == gait.FIXED, hand.centres, obs.object_pos_m)
+            release = reposition.remember(release, fixed, hand.centres, obj_pos)
             returning = (jnp.arange(len(FINGERS)) == ph.active) & (ph.phase == gait.RETURN)
             commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, local.z))
             dx_return = reposition.step(self.cfg.gait, self.schedule, self.cfg.sim.control_dt_s, ph, commanded,
-                                        obs.object_pos_m, obs.object_quat, release)
+                                        obj_pos, obj_quat, release)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning)
-        carry = ControllerCarry(local=local, explore=ex, ref_pos_m=pose.ref_pos_m, ref_quat=pose.ref_quat,
-                                release=release)
+        carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,
+                                ref_quat=pose.ref_quat, phi_s_ref=phi_s_ref, release=release)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=pose.ref_pos_m, target_quat=pose.target_quat,
-                           phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=q.sigma_min, phi=q.phi, explore=ex)
+                           phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=q.sigma_min, phi=q.phi,
+                           stability_branch=q.stability_branch, explore=ex, object_pos_m=obj_pos,
+                           object_quat=obj_quat, odom_scale=es.odom_scale,
+                           odom_rotvec_rad=es.odom_rotvec_rad)
         return carry, local.z, info
 
     # ------------------------------------------------------------- the blocks of step
+
+    def estimate_object(self, es: estimation.EstimatorState, obs: Observation, ph: gait.GaitPhase,
+                        hand: K.HandState, est: local_controller.ContactEstimate, params: Params):
+        """The object pose the controller acts on: the filter's estimate, with the passive
+        fingers reported in contact as its odometry, or (estimator off) the latest frame."""
+        cfg = self.cfg.estimator
+        if not cfg.enabled:
+            return es, obs.object_pos_m, obs.object_quat
+        passive = jnp.arange(len(FINGERS)) != ph.active
+        points = hand.centres if cfg.odometry == "tips" else est.point_m
+        holding = ph.phase == gait.FIXED  # the fixture holds the object: no odometry
+        es = estimation.step(cfg, params.estimator, es, obs, points, passive & obs.in_contact & ~holding, holding)
+        return es, es.pos_m, es.quat
 
     def force_plan(self, est: local_controller.ContactEstimate, ph: gait.GaitPhase, params: Params) -> ForcePlan:
         """Forces through the passive contacts' centroid; the active finger at the touch force."""
@@ -127,7 +161,7 @@ class Controller:
         p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
         return _blend_plans(p3, p4, ph.blend)
 
-    def pose_targets(self, c: ControllerCarry, obs: Observation, ph: gait.GaitPhase,
+    def pose_targets(self, c: ControllerCarry, obj_pos: jax.Array, obj_quat: jax.Array, ph: gait.GaitPhase,
                      est: local_controller.ContactEstimate) -> PoseTargets:
         """The target pose (the reference turned by the gait's rotation) and eq. 1.
 
@@ -137,39 +171,45 @@ class Controller:
         the servo targets against a welded object, cycle after cycle (measured: 0.6 mm of
         tracking noise then dropped the sphere in the first visit)."""
         fixed = ph.phase == gait.FIXED
-        ref_pos = jnp.where(fixed, obs.object_pos_m, c.ref_pos_m)
-        ref_quat = jnp.where(fixed, obs.object_quat, c.ref_quat)
+        ref_pos = jnp.where(fixed, obj_pos, c.ref_pos_m)
+        ref_quat = jnp.where(fixed, obj_quat, c.ref_quat)
         target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array(X_AXIS) * ph.rotation_rad))
-        dp = local_controller.eq1_displacements(est.point_m, obs.object_pos_m, obs.object_quat, ref_pos, target_quat)
+        dp = local_controller.eq1_displacements(est.point_m, obj_pos, obj_quat, ref_pos, target_quat)
         return PoseTargets(ref_pos_m=ref_pos, ref_quat=ref_quat, target_quat=target_quat,
                            dp_m=jnp.where(fixed, 0.0, dp))
 
     def quality(self, hand: K.HandState, est: local_controller.ContactEstimate, ph: gait.GaitPhase,
-                params: Params) -> Quality:
+                phi_s_ref: jax.Array, params: Params) -> Quality:
         """phi_m of every fingertip (at its sphere centre: a function of the measured joints
         alone, so the 3 mm tactile noise does not enter the finite differences), phi_s and
-        sigma_min of the next passive set, and the objective for the active finger."""
+        sigma_min of the next passive set, and the objective for the active finger. phi_s is
+        relative to the same set's phi_s at release (`phi_s_ref`), so the threshold is a
+        fraction of the initial stability whatever the grasp's size (grasp_quality.py)."""
         p, xp = params.controller, params.explore
         jac = K.jacobians_at(self.kin, hand, hand.centres)
         phi_m = jax.vmap(lambda j: grasp_quality.manipulability(j, p.char_length_m))(jac)
         next_passive = jnp.arange(len(FINGERS)) != ph.next_active
-        phi_s = grasp_quality.stability(est.point_m, next_passive, p.char_length_m)
+        sets = grasp_quality.stability_of_sets(est.point_m, p.char_length_m)
+        phi_s = sets[ph.next_active] / jnp.maximum(phi_s_ref[ph.next_active], 1e-30)
         smin = grasp_quality.sigma_min(est.point_m, next_passive, p.char_length_m)
         a = jnp.maximum(ph.active, 0)
         phi = grasp_quality.objective(phi_m[a], phi_s, xp.objective, xp.stability_threshold, xp.superposition_weight)
-        return Quality(phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi)
+        branch = grasp_quality.on_stability_branch(phi_s, xp.objective, xp.stability_threshold)
+        return Quality(phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi, stability_branch=branch, phi_s_sets=sets)
 
-    def explore(self, ex: exploration.ExploreState, ph: gait.GaitPhase, phi: jax.Array,
+    def explore(self, ex: exploration.ExploreState, ph: gait.GaitPhase, q: Quality,
                 est: local_controller.ContactEstimate, key: jax.Array,
                 xp: ExploreParams) -> tuple[exploration.ExploreState, jax.Array]:
         """Algorithm 1 for the active finger while EXPLORE lasts (a fresh start, with the
-        visit's random initial gradient, at its first cycle); the slide step (3,), m."""
+        visit's random initial gradient, at its first cycle; a restart of its differences
+        where the hierarchy changes branch); the slide step (3,), m."""
         a = jnp.maximum(ph.active, 0)
         exploring = ph.phase == gait.EXPLORE
-        fresh = exploration.init(self.cfg.explore, xp, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), phi,
-                                 est.point_m[a])
+        branch = q.stability_branch.astype(jnp.int32)
+        fresh = exploration.init(self.cfg.explore, xp, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), q.phi,
+                                 est.point_m[a], branch)
         ex0 = jax.tree.map(lambda f, o: jnp.where(exploring & (ph.tau == 0), f, o), fresh, ex)
-        ex1, velocity = exploration.step(self.cfg.explore, xp, ex0, phi, est.point_m[a], est.normal[a])
+        ex1, velocity = exploration.step(self.cfg.explore, xp, ex0, q.phi, est.point_m[a], est.normal[a], branch)
         ex_new = jax.tree.map(lambda n, o: jnp.where(exploring, n, o), ex1, ex)
         return ex_new, jnp.where(exploring, velocity * self.cfg.sim.control_dt_s, 0.0)
 

@@ -10,7 +10,21 @@ chunk size.
 Metrics per episode (names are the public contract):
   dropped, diverged, rotation_achieved_rad, position_error_max_m,
   orientation_error_max_rad, force_error_rms_n, regrasps_completed,
-  explore_phi_gain (per visit), explore_cycles (per visit), meets_bounds
+  explore_phi_gain (per visit), explore_cycles (per visit), meets_bounds,
+  stability_branch_fraction, estimate_pos_error_max_m / _rms_m,
+  estimate_rot_error_max_rad / _rms_rad
+
+The pose error is the object's TRUE motion since release against the COMMANDED motion:
+the target is the true pose at release (the last welded cycle) turned in place by the
+gait's commanded rotation about the object's own x axis,
+    target_pos = p_true(release),  target_R = R_true(release) R_x(rotation commanded),
+    position error = |p_true - target_pos|, orientation error = angle(target_R^T R_true),
+maxima over the manipulation phases (RELAX on). Nothing the controller believes enters it,
+so a biased or noisy pose estimate cannot hide its own error. The estimate's own error
+(true minus believed pose, estimation.pose_error) is reported separately, over the same cycles.
+`rotation_achieved_rad` is the true rotation about the object's own x axis accumulated
+cycle by cycle (unwrapped: it passes 2 pi), up to a drop. `stability_branch_fraction` is
+the fraction of exploring cycles on which the objective followed phi_s.
 """
 
 from __future__ import annotations
@@ -21,15 +35,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import gait
+from . import estimation, gait
 from . import scene as scene_mod
+from . import sensors as sensors_mod
 from .config import Config
-from .controller import ControlInfo, Controller, ControllerCarry
+from .controller import X_AXIS, ControlInfo, Controller, ControllerCarry
 from .observation import Observation
 from .params import Params
 from .scene import Scene
-from .sensors import observe, true_contacts
-from .spatial import quat_conj, quat_mul, quat_to_mat, quat_to_rotvec
+from .sensors import SensorState, observe, true_contacts
+from .spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_mat, quat_to_rotvec
+
+INIT_STREAM = 0x1A17  # fold_in tag of the sensing key for the reading that starts the controller
 
 
 def episode_key(seed: int, episode) -> jax.Array:
@@ -46,17 +63,36 @@ class Accumulators(NamedTuple):
     regrasps_completed: jax.Array
     explore_phi_gain: jax.Array  # (visits,)
     explore_cycles: jax.Array  # (visits,)
-    rotation_achieved_rad: jax.Array
+    rotation_achieved_rad: jax.Array  # unwrapped, accumulated per cycle
+    release_pos_m: jax.Array  # (3,) true pose at release (the last welded cycle)
+    release_quat: jax.Array  # (4,)
+    prev_quat: jax.Array  # (4,) true orientation of the last cycle
+    exploring_cycles: jax.Array
+    stability_cycles: jax.Array
+    est_pos_err_max_m: jax.Array
+    est_rot_err_max_rad: jax.Array
+    est_pos_err_sq_m2: jax.Array
+    est_rot_err_sq_rad2: jax.Array
+    est_count: jax.Array
 
 
 class EpisodeState(NamedTuple):
     data: object  # mjx.Data
     ctrl: ControllerCarry
+    sensors: SensorState
     acc: Accumulators
     t: jax.Array
     key: jax.Array  # sensing key
     explore_key: jax.Array
-    obj_quat0: jax.Array  # true initial orientation (palm frame) for the achieved rotation
+
+
+class Decision(NamedTuple):
+    """One cycle's sensing and control, before the physics runs."""
+
+    ctrl: ControllerCarry
+    info: ControlInfo
+    obs: Observation
+    sensors: SensorState
 
 
 class LogRow(NamedTuple):
@@ -78,8 +114,13 @@ class LogRow(NamedTuple):
     phi: jax.Array
     contact_obj_m: jax.Array  # (4, 3) true contacts in the object frame (the point cloud)
     in_contact: jax.Array  # (4,) true
-    position_error_m: jax.Array  # true object position vs target
+    position_error_m: jax.Array  # true object position vs target (true release pose + commanded motion)
     orientation_error_rad: jax.Array  # angle of q_target^-1 q
+    estimate_pos_error_m: jax.Array  # true vs believed object position
+    estimate_rot_error_rad: jax.Array
+    stability_branch: jax.Array  # the objective followed phi_s
+    odom_scale: jax.Array  # the estimator's creep factor k
+    odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle, palm frame
 
 
 class _Truth(NamedTuple):
@@ -92,11 +133,15 @@ class _Truth(NamedTuple):
     contact: jax.Array
     pos_err: jax.Array
     ori_err: jax.Array
-    rotation: jax.Array
+    rotation_step: jax.Array  # rotation about the object's own x axis since the last cycle
+    target_pos: jax.Array
+    est_pos_err: jax.Array
+    est_rot_err: jax.Array
 
 
-def _rotation_about_x(q0, q):
-    """Signed rotation (rad) about the object's own x axis from q0 to q."""
+def rotation_about_x(q0, q):
+    """Signed rotation (rad) about the object's own x axis from q0 to q (in (-pi, pi]:
+    sum it over small steps to unwrap)."""
     rv = quat_to_rotvec(quat_mul(quat_conj(q0), q))
     return rv[0]
 
@@ -116,54 +161,66 @@ class Episode:
     def init(self, d0, episode, params: Params, ctrl0: jax.Array | None = None) -> EpisodeState:
         """`ctrl0` (14,) overrides the scene's initial servo targets (a batched model's own grasp)."""
         key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
-        obs = observe(self.scene, d0, jax.random.fold_in(key, 0), params.noise)
-        _, q0 = scene_mod.object_pose_palm(self.scene, d0)
+        sens = sensors_mod.init(self.scene, d0, key, params.noise)
+        _, obs = observe(self.scene, sens, d0, jax.random.fold_in(key, INIT_STREAM), params.noise, jnp.asarray(0))
+        p0, q0 = scene_mod.object_pose_palm(self.scene, d0)
         v = self.schedule.visits
+        zero = jnp.asarray(0.0)
         acc = Accumulators(
             position_error_max_m=jnp.asarray(0.0), orientation_error_max_rad=jnp.asarray(0.0),
             force_err_sq_n2=jnp.asarray(0.0), force_err_count=jnp.asarray(0),
             dropped=jnp.asarray(False), diverged=jnp.asarray(False), regrasps_completed=jnp.asarray(0),
             explore_phi_gain=jnp.zeros(max(v, 1)), explore_cycles=jnp.zeros(max(v, 1), jnp.int32),
-            rotation_achieved_rad=jnp.asarray(0.0),
+            rotation_achieved_rad=zero, release_pos_m=p0, release_quat=q0, prev_quat=q0,
+            exploring_cycles=jnp.asarray(0), stability_cycles=jnp.asarray(0), est_pos_err_max_m=zero,
+            est_rot_err_max_rad=zero, est_pos_err_sq_m2=zero, est_rot_err_sq_rad2=zero, est_count=jnp.asarray(0),
         )
         z0 = jnp.asarray(self.scene.ctrl0 if ctrl0 is None else ctrl0)
-        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs, params), acc=acc,
-                            t=jnp.asarray(0), key=key, explore_key=explore_key, obj_quat0=q0)
+        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs, params), sensors=sens, acc=acc,
+                            t=jnp.asarray(0), key=key, explore_key=explore_key)
 
-    def control(self, s: EpisodeState, params: Params):
-        """Sensors and controller: (controller carry, servo targets, info, observation).
+    def control(self, s: EpisodeState, params: Params) -> tuple[Decision, jax.Array]:
+        """Sensors and controller: (this cycle's Decision, servo targets).
 
-        `params` (params.Params: gains, Algorithm 1 settings, noise) are traced arrays:
-        sweeps vmap them."""
-        obs: Observation = observe(self.scene, s.data, jax.random.fold_in(s.key, s.t), params.noise)
+        `params` (params.Params: gains, Algorithm 1 settings, noise, estimator) are traced
+        arrays: sweeps vmap them."""
+        sens, obs = observe(self.scene, s.sensors, s.data, jax.random.fold_in(s.key, s.t), params.noise, s.t)
         t_ctrl = jnp.minimum(s.t, self.schedule.total - 1)
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params)
-        return ctrl, z, info, obs
+        return Decision(ctrl=ctrl, info=info, obs=obs, sensors=sens), z
 
     def physics(self, s: EpisodeState, z: jax.Array, model=None):
         """MJX: the weld switch for phase 1, then the substeps of one cycle."""
         d = scene_mod.set_object_fixed(self.scene, s.data, s.t < self.schedule.fixed)
         return scene_mod.step(self.scene, d, z, model)
 
-    def finish(self, s: EpisodeState, d, ctrl: ControllerCarry, info: ControlInfo, obs: Observation):
+    def finish(self, s: EpisodeState, d, dec: Decision):
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
-        truth = self._truth(s, d, info)  # once per cycle, shared by scoring and logging
-        acc = self._score(s, d, info, truth)
-        row = self._log_row(s, obs, info, truth)
-        return s._replace(data=d, ctrl=ctrl, acc=acc, t=s.t + 1), row
+        truth = self._truth(s, d, dec.info)  # once per cycle, shared by scoring and logging
+        acc = self._score(s, d, dec.info, truth)
+        row = self._log_row(s, dec.obs, dec.info, truth)
+        return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, acc=acc, t=s.t + 1), row
 
     def step(self, s: EpisodeState, params: Params, model=None) -> tuple[EpisodeState, LogRow]:
-        ctrl, z, info, obs = self.control(s, params)
-        return self.finish(s, self.physics(s, z, model), ctrl, info, obs)
+        dec, z = self.control(s, params)
+        return self.finish(s, self.physics(s, z, model), dec)
 
     def _truth(self, s: EpisodeState, d, info: ControlInfo) -> _Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
         found, force, cpos, _ = true_contacts(self.scene, d)
+        welded = s.t < self.schedule.fixed  # this cycle's physics ran with the weld on
+        ref_pos = jnp.where(welded, pos, s.acc.release_pos_m)
+        ref_quat = jnp.where(welded, quat, s.acc.release_quat)
+        target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array(X_AXIS) * info.phase.rotation_rad))
+        # the estimate is of the state its readings came from (before this cycle's physics)
+        pos_seen, quat_seen = scene_mod.object_pose_palm(self.scene, s.data)
+        est_pos_err, est_rot_err = estimation.pose_error(pos_seen, quat_seen, info.object_pos_m, info.object_quat)
         return _Truth(
             pos=pos, quat=quat, found=found, force=force, contact=cpos,
-            pos_err=jnp.linalg.norm(pos - info.target_pos_m),
-            ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(info.target_quat), quat))),
-            rotation=_rotation_about_x(s.obj_quat0, quat),
+            pos_err=jnp.linalg.norm(pos - ref_pos),
+            ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
+            rotation_step=rotation_about_x(s.acc.prev_quat, quat), target_pos=ref_pos,
+            est_pos_err=est_pos_err, est_rot_err=est_rot_err,
         )
 
     def _score(self, s: EpisodeState, d, info: ControlInfo, tr: _Truth) -> Accumulators:
@@ -181,6 +238,8 @@ class Episode:
         gain = info.phi - info.explore.phi_start
         end_regrip = (ph.phase == gait.REGRIP) & (ph.tau == self.schedule.regrip - 1) & (s.t < self.schedule.total)
         regripped = end_regrip & ~dropped & found[jnp.maximum(ph.active, 0)]
+        exploring = (ph.phase == gait.EXPLORE) & ~dropped
+        welded = s.t < self.schedule.fixed
         return Accumulators(
             position_error_max_m=jnp.where(manip, jnp.maximum(a.position_error_max_m, pos_err), a.position_error_max_m),
             orientation_error_max_rad=jnp.where(manip, jnp.maximum(a.orientation_error_max_rad, ori_err),
@@ -192,7 +251,16 @@ class Episode:
             explore_phi_gain=a.explore_phi_gain.at[visit].set(jnp.where(end_explore, gain, a.explore_phi_gain[visit])),
             explore_cycles=a.explore_cycles.at[visit].set(
                 jnp.where(end_explore, info.explore.converged_at, a.explore_cycles[visit])),
-            rotation_achieved_rad=jnp.where(dropped, a.rotation_achieved_rad, tr.rotation),
+            rotation_achieved_rad=a.rotation_achieved_rad + jnp.where(dropped, 0.0, tr.rotation_step),
+            release_pos_m=tr.target_pos, release_quat=jnp.where(welded, tr.quat, a.release_quat), prev_quat=tr.quat,
+            exploring_cycles=a.exploring_cycles + exploring.astype(jnp.int32),
+            stability_cycles=a.stability_cycles + (exploring & info.stability_branch).astype(jnp.int32),
+            est_pos_err_max_m=jnp.where(manip, jnp.maximum(a.est_pos_err_max_m, tr.est_pos_err), a.est_pos_err_max_m),
+            est_rot_err_max_rad=jnp.where(manip, jnp.maximum(a.est_rot_err_max_rad, tr.est_rot_err),
+                                          a.est_rot_err_max_rad),
+            est_pos_err_sq_m2=a.est_pos_err_sq_m2 + jnp.where(manip, tr.est_pos_err**2, 0.0),
+            est_rot_err_sq_rad2=a.est_rot_err_sq_rad2 + jnp.where(manip, tr.est_rot_err**2, 0.0),
+            est_count=a.est_count + manip.astype(jnp.int32),
         )
 
     def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: _Truth) -> LogRow:
@@ -200,10 +268,12 @@ class Episode:
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
             measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos,
-            target_pos_m=info.target_pos_m, rotation_rad=tr.rotation,
+            target_pos_m=tr.target_pos, rotation_rad=s.acc.rotation_achieved_rad + tr.rotation_step,
             target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
             sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=tr.found,
-            position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err,
+            position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err, estimate_pos_error_m=tr.est_pos_err,
+            estimate_rot_error_rad=tr.est_rot_err, stability_branch=info.stability_branch,
+            odom_scale=info.odom_scale, odom_rotvec_rad=info.odom_rotvec_rad,
         )
 
     def run(self, d0, episode, params: Params, model=None, ctrl0: jax.Array | None = None):
@@ -239,6 +309,12 @@ def metrics(final: EpisodeState | Accumulators, cfg: Config) -> dict[str, np.nda
         "meets_bounds": ok & (a.position_error_max_m < ep.position_bound_m)
         & (a.orientation_error_max_rad < ep.orientation_bound_rad),
     }
+    est_n = np.maximum(a.est_count, 1)
+    out["stability_branch_fraction"] = a.stability_cycles / np.maximum(a.exploring_cycles, 1)
+    out["estimate_pos_error_max_m"] = a.est_pos_err_max_m
+    out["estimate_pos_error_rms_m"] = np.sqrt(a.est_pos_err_sq_m2 / est_n)
+    out["estimate_rot_error_max_rad"] = a.est_rot_err_max_rad
+    out["estimate_rot_error_rms_rad"] = np.sqrt(a.est_rot_err_sq_rad2 / est_n)
     v = gait.schedule(cfg).visits
     for i in range(v):
         out[f"explore_phi_gain_{i}"] = a.explore_phi_gain[..., i]

@@ -84,16 +84,20 @@ class ExploreState(NamedTuple):
     done: jax.Array  # bool
     converged_at: jax.Array  # cycles when the stop test first held (max_cycles if never)
     updates: jax.Array  # number of gradient re-estimates
+    branch: jax.Array  # () int: which objective phi is (0 phi_m, 1 phi_s: the hierarchy's branch)
+    since: jax.Array  # cycles since the last re-estimate or restart
+    restarts: jax.Array  # number of branch changes
 
 
-def init(cfg: ExplorationConfig, p: ExploreParams, key: jax.Array, phi0, c0) -> ExploreState:
+def init(cfg: ExplorationConfig, p: ExploreParams, key: jax.Array, phi0, c0, branch0=0) -> ExploreState:
     g0 = p.grad_init_std * jax.random.normal(key, (3,))
     tx = gradient_filter(cfg, p)
     opt_state = tx.init(g0)
     return ExploreState(
         i=jnp.asarray(0), g=g0, opt_state=opt_state, phi=jnp.asarray(phi0), c=jnp.asarray(c0),
         phi_start=jnp.asarray(phi0), done=jnp.asarray(False), converged_at=jnp.asarray(cfg.max_cycles),
-        updates=jnp.asarray(0),
+        updates=jnp.asarray(0), branch=jnp.asarray(branch0, jnp.int32), since=jnp.asarray(0),
+        restarts=jnp.asarray(0),
     )
 
 
@@ -108,20 +112,29 @@ def estimate_gradient(estimator_id, dphi, dc_c: jax.Array) -> jax.Array:
 
 
 def step(cfg: ExplorationConfig, p: ExploreParams, s: ExploreState, phi_now, c_now,
-         normal) -> tuple[ExploreState, jax.Array]:
-    """One control cycle; returns the new state and the commanded contact velocity (m/s)."""
+         normal, branch_now=0) -> tuple[ExploreState, jax.Array]:
+    """One control cycle; returns the new state and the commanded contact velocity (m/s).
+
+    `branch_now` says which function phi_now is a value of (the hierarchical objective's
+    branch). When it changes, a difference phi_now - phi would subtract two different
+    functions, so Algorithm 1 restarts its finite differences there: phi, c and phi_start
+    take this cycle's values, no gradient is estimated this cycle and the next one comes
+    n cycles later. The smoothed gradient g (the search direction) is kept."""
     tx = gradient_filter(cfg, p)
     i = s.i + 1
+    branch_now = jnp.asarray(branch_now, jnp.int32)
+    restart = branch_now != s.branch
+    since = s.since + 1
     r_cr = contact_frame(normal)  # contact -> palm
-    do_update = (jnp.mod(i, p.update_every) == 0) & ~s.done
+    do_update = (since >= p.update_every) & ~s.done & ~restart
     dc_c = P_TANGENT @ (r_cr.T @ (c_now - s.c))
     raw_c = estimate_gradient(ESTIMATORS.index(cfg.estimator), phi_now - s.phi, dc_c)
     raw_c = jnp.where(jnp.all(jnp.isfinite(raw_c)), raw_c, 0.0)
     g_new, opt_new = tx.update(r_cr @ raw_c, s.opt_state)
     g = jnp.where(do_update, g_new, s.g)
     opt_state = jax.tree.map(lambda a, b: jnp.where(do_update, a, b), opt_new, s.opt_state)
-    phi = jnp.where(do_update, phi_now, s.phi)
-    c = jnp.where(do_update, c_now, s.c)
+    phi = jnp.where(do_update | restart, phi_now, s.phi)
+    c = jnp.where(do_update | restart, c_now, s.c)
     g_tangent = r_cr @ (P_TANGENT @ (r_cr.T @ g))
     stop = (jnp.linalg.norm(g_tangent) < p.epsilon) | (i > cfg.max_cycles)
     newly = stop & ~s.done
@@ -129,6 +142,9 @@ def step(cfg: ExplorationConfig, p: ExploreParams, s: ExploreState, phi_now, c_n
     done = s.done | stop
     velocity = jnp.where(done, 0.0, p.eta) * g_tangent
     velocity = clip_norm(velocity, p.max_speed_m_s)
-    s = ExploreState(i=i, g=g, opt_state=opt_state, phi=phi, c=c, phi_start=s.phi_start, done=done,
-                     converged_at=converged_at, updates=s.updates + do_update.astype(jnp.int32))
+    s = ExploreState(i=i, g=g, opt_state=opt_state, phi=phi, c=c,
+                     phi_start=jnp.where(restart, phi_now, s.phi_start), done=done,
+                     converged_at=converged_at, updates=s.updates + do_update.astype(jnp.int32),
+                     branch=branch_now, since=jnp.where(do_update | restart, 0, since),
+                     restarts=s.restarts + restart.astype(jnp.int32))
     return s, velocity

@@ -7,6 +7,11 @@ measure is unit-consistent (force and torque/L are both newtons). Then
     sigma_min(G)               (worst-case stability)
     phi_m = det(J J^T) / L^6   (manipulability of the active finger, J its 3 x k Jacobian)
 L is a property of the hand's grasp scale (config), never the object's size.
+
+The controller follows phi_s normalised by its value for the same three-finger set at the
+initial grasp (controller.Controller.quality): a ratio, so `explore.stability_threshold`
+("keep this fraction of the set's initial stability") means the same for any object or
+grasp size, where det(G G^T) itself scales as (size / L)^6.
 """
 
 from __future__ import annotations
@@ -41,6 +46,13 @@ def stability(points: jax.Array, mask: jax.Array, char_length_m) -> jax.Array:
     return jnp.linalg.det(g @ g.T)
 
 
+def stability_of_sets(points: jax.Array, char_length_m) -> jax.Array:
+    """(n,) phi_s of every set that leaves one contact out (set i: all but contact i)."""
+    n = points.shape[0]
+    masks = ~jnp.eye(n, dtype=bool)
+    return jax.vmap(lambda m: stability(points, m, char_length_m))(masks)
+
+
 def sigma_min(points: jax.Array, mask: jax.Array, char_length_m) -> jax.Array:
     g = grasp_matrix(points, mask, char_length_m)
     eig = jnp.linalg.eigvalsh(g @ g.T)
@@ -51,6 +63,12 @@ def manipulability(jac: jax.Array, char_length_m) -> jax.Array:
     """det(J J^T) / L^6 for a 3 x k position Jacobian (m/rad)."""
     j = jac / char_length_m
     return jnp.linalg.det(j @ j.T)
+
+
+def on_stability_branch(phi_s, mode_id, threshold):
+    """Whether the objective follows phi_s this cycle: the hierarchical objective below its
+    threshold, or the phi_s-only objective."""
+    return ((mode_id == 0) & (phi_s < threshold)) | (mode_id == 3)
 
 
 def objective(phi_m, phi_s, mode_id, threshold, weight_m=0.5):

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from . import scene as scene_mod
-from .episode import Episode, EpisodeState
+from .episode import Decision, Episode, EpisodeState
 from .params import Params
 
 
@@ -34,6 +34,7 @@ class MjView(NamedTuple):
     site_xpos: jax.Array
     xpos: jax.Array
     xquat: jax.Array
+    site_xmat: jax.Array
 
     @classmethod
     def of(cls, d: mujoco.MjData) -> MjView:
@@ -47,10 +48,10 @@ class MjView(NamedTuple):
 def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, first: jax.Array):
     """Score the physics state that the last targets led to (not before the first cycle),
     then this cycle's targets: one compiled program for the whole loop."""
-    scored, row = ep.finish(s, view, *pending)
+    scored, row = ep.finish(s, view, pending)
     s = jax.tree.map(lambda a, b: jnp.where(first, a, b), s, scored)
-    ctrl, z, info, obs = ep.control(s, params)
-    return s, row, (ctrl, info, obs), z
+    dec, z = ep.control(s, params)
+    return s, row, dec, z
 
 
 class BatchDriver:
@@ -64,16 +65,15 @@ class BatchDriver:
         self._init = jax.jit(jax.vmap(ep.init))
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
                                        in_axes=(0, 0, 0, 0, None)))
-        self._no_pending: dict[int, tuple] = {}  # batch size -> zero (ctrl, info, obs) placeholders
+        self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
 
-    def _placeholders(self, s: EpisodeState, params: Params) -> tuple:
-        """Zeros shaped like one cycle's (carry, info, observation), for the first call of
-        the loop program (which does not score them); traced once per batch size."""
+    def _placeholders(self, s: EpisodeState, params: Params) -> Decision:
+        """Zeros shaped like one cycle's Decision, for the first call of the loop program
+        (which does not score them); traced once per batch size."""
         n = len(s.t)
         if n not in self._no_pending:
-            shapes = jax.eval_shape(jax.vmap(self.ep.control), s, params)
-            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype),
-                                               (shapes[0], shapes[2], shapes[3]))
+            shapes = jax.eval_shape(jax.vmap(self.ep.control), s, params)[0]
+            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
         return self._no_pending[n]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .config import Config, ControllerConfig, ExplorationConfig, NoiseConfig, sections, traced_fields
+from .config import Config, ControllerConfig, EstimatorConfig, ExplorationConfig, NoiseConfig, sections, traced_fields
 
 
 def _section_type(name: str, section_cls: type) -> type:
@@ -30,15 +30,18 @@ def _section_type(name: str, section_cls: type) -> type:
 ControllerParams = _section_type("ControllerParams", ControllerConfig)
 ExploreParams = _section_type("ExploreParams", ExplorationConfig)
 NoiseParams = _section_type("NoiseParams", NoiseConfig)
+EstimatorParams = _section_type("EstimatorParams", EstimatorConfig)
 
 
 class Params(NamedTuple):
     controller: ControllerParams
     explore: ExploreParams
     noise: NoiseParams
+    estimator: EstimatorParams
 
 
-_TYPES = {"controller": ControllerParams, "explore": ExploreParams, "noise": NoiseParams}
+_TYPES = {"controller": ControllerParams, "explore": ExploreParams, "noise": NoiseParams,
+          "estimator": EstimatorParams}
 
 
 def section_from_config(section) -> NamedTuple:
@@ -74,5 +77,5 @@ def _check_complete() -> None:
 
 
 _check_complete()
-__all__ = ["ControllerParams", "ExploreParams", "NoiseParams", "Params", "from_config", "section_from_config",
+__all__ = ["ControllerParams", "ExploreParams", "NoiseParams", "EstimatorParams", "Params", "from_config", "section_from_config",
            "stack", "broadcast"]

@@ -19,6 +19,7 @@ from . import scene as scene_mod
 from .episode import episode_key
 from .observation import Observation
 from .scene import Scene
+from .sensors import init as sensors_init
 from .sensors import observe, true_contacts
 
 
@@ -36,16 +37,17 @@ def hold_rollout(scene: Scene, d0, episode: jax.Array, fixed_cycles: int, hold_c
     z = jnp.asarray(scene.ctrl0)
     n = fixed_cycles + hold_cycles
 
-    def cycle(d, t):
+    def cycle(carry, t):
+        d, sens = carry
         fixed = t < fixed_cycles
         d = scene_mod.set_object_fixed(scene, d, fixed)
         d = scene_mod.step(scene, d, z)
-        obs = observe(scene, d, jax.random.fold_in(key, t), noise)
+        sens, obs = observe(scene, sens, d, jax.random.fold_in(key, t), noise, t)
         _, force, _, _ = true_contacts(scene, d)
         pos, _ = scene_mod.object_pose_palm(scene, d)
-        return d, HoldTrace(obs=obs, true_force_n=force, object_pos_m=pos, fixed=fixed)
+        return (d, sens), HoldTrace(obs=obs, true_force_n=force, object_pos_m=pos, fixed=fixed)
 
-    _, trace = jax.lax.scan(cycle, d0, jnp.arange(n))
+    _, trace = jax.lax.scan(cycle, (d0, sensors_init(scene, d0, key, noise)), jnp.arange(n))
     return trace
 
 

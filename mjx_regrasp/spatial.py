@@ -68,3 +68,17 @@ def quat_to_rotvec(q: jax.Array) -> jax.Array:
 def rotation_angle(q: jax.Array) -> jax.Array:
     """Angle (rad, in [0, pi]) of the rotation q."""
     return jnp.linalg.norm(quat_to_rotvec(q), axis=-1)
+
+
+def quat_from_mat(r: jax.Array) -> jax.Array:
+    """Rotation matrix -> unit quaternion (w x y z), Shepperd's method (stable branch choice)."""
+    tr = jnp.trace(r)
+    cands = jnp.stack([
+        jnp.array([1.0 + tr, r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]),
+        jnp.array([r[2, 1] - r[1, 2], 1.0 + r[0, 0] - r[1, 1] - r[2, 2], r[0, 1] + r[1, 0], r[0, 2] + r[2, 0]]),
+        jnp.array([r[0, 2] - r[2, 0], r[0, 1] + r[1, 0], 1.0 - r[0, 0] + r[1, 1] - r[2, 2], r[1, 2] + r[2, 1]]),
+        jnp.array([r[1, 0] - r[0, 1], r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], 1.0 - r[0, 0] - r[1, 1] + r[2, 2]]),
+    ])
+    diag = jnp.array([tr, r[0, 0], r[1, 1], r[2, 2]])
+    q = cands[jnp.argmax(diag)]
+    return unit(q) * jnp.where(q[0] < 0, -1.0, 1.0)

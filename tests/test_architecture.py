@@ -16,7 +16,7 @@ LAYER = {
     "config": 0, "spatial": 0, "observation": 0,
     "params": 1,
     "kinematics": 2, "grasp_quality": 2, "gait": 2,
-    "force_planner": 3, "exploration": 3, "reposition": 3,
+    "force_planner": 3, "exploration": 3, "reposition": 3, "estimation": 3,
     "local_controller": 4,
     "controller": 5,
     # the simulator side
