@@ -283,7 +283,11 @@ class GaitConfig(_Section):
     fixed_cycles: int = _field(30, 1, 100_000, doc="grasp with the object welded")
     settle_cycles: int = _field(50, 1, 100_000, doc="released, all four fingers under force control")
     relax_cycles: int = _field(50, 1, 100_000)
-    move_cycles: int = _field(80, 1, 100_000)
+    move_cycles: int = _field(80, 1, 100_000, doc="MOVE length at the default step (at least this)")
+    move_speed_rad_s: float = _field(0.0, 0.0, 100.0,
+                                     doc="if > 0, MOVE lasts at least |rotation_step_rad| / (this x control dt) "
+                                         "cycles: a larger step turns at the same mean speed (0: move_cycles "
+                                         "whatever the step)")
     regrip_cycles: int = _field(50, 1, 100_000)
     rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
     reposition: bool = _field(False, doc="beyond the paper: after MOVE the relaxed finger lifts off and "

@@ -15,6 +15,7 @@ The schedule is a pure function of the cycle index, so it traces into lax.scan.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -62,11 +63,20 @@ class Schedule(NamedTuple):
         return self.fixed + self.settle + self.visits * self.visit_len
 
 
+def move_cycles(cfg: Config) -> int:
+    """MOVE's length: gait.move_cycles, or longer where gait.move_speed_rad_s asks a larger
+    step to turn at that mean speed."""
+    g = cfg.gait
+    if g.move_speed_rad_s <= 0:
+        return g.move_cycles
+    return max(g.move_cycles, math.ceil(abs(g.rotation_step_rad) / (g.move_speed_rad_s * cfg.sim.control_dt_s) - 1e-9))
+
+
 def schedule(cfg: Config) -> Schedule:
     g = cfg.gait
     return Schedule(
         fixed=g.fixed_cycles, settle=g.settle_cycles, relax=g.relax_cycles,
-        ret=g.return_cycles if g.reposition else 0, move=g.move_cycles,
+        ret=g.return_cycles if g.reposition else 0, move=move_cycles(cfg),
         explore=cfg.explore.max_cycles, regrip=g.regrip_cycles,
         visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
         order=tuple(FINGERS.index(f) for f in g.order), step_rad=g.rotation_step_rad,

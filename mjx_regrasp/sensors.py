@@ -146,3 +146,9 @@ def observe(scene: Scene, s: SensorState, d, key: jax.Array, noise: NoiseParams,
     state = SensorState(calibration=cal, frames_pos_m=frames_pos, frames_quat=frames_quat, frames_new=frames_new,
                         held_pos_m=held_pos, held_quat=held_quat)
     return state, obs
+
+
+def read(scene: Scene, d, key: jax.Array, noise: NoiseParams) -> Observation:
+    """One reading of a state with a fresh sensor state (calibration drawn from `key`, the
+    frame captured and delivered now): for looking at a single state, tests and notebooks."""
+    return observe(scene, init(scene, d, key, noise), d, key, noise, jnp.asarray(0))[1]

@@ -7,14 +7,15 @@ import numpy as np
 
 from mjx_regrasp import controller as controller_mod
 from mjx_regrasp import scene as scene_mod
-from mjx_regrasp.sensors import observe
+from mjx_regrasp.config import load_config
+from mjx_regrasp.sensors import read
 
 
 def test_controller_step_jit_vmap_consistency(scene, cfg, params):
     ctl = controller_mod.Controller(cfg, scene.kin)
     d = scene_mod.reset(scene)
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
-    obs = jax.vmap(lambda k: observe(scene, d, k, params.noise))(keys)
+    obs = jax.vmap(lambda k: read(scene, d, k, params.noise))(keys)
     z0 = jnp.asarray(scene.ctrl0)
     carry = jax.vmap(lambda o: ctl.init(z0, o, params))(obs)
     t = jnp.asarray(cfg.gait.fixed_cycles + cfg.gait.settle_cycles + 3)  # relaxing R
@@ -27,24 +28,35 @@ def test_controller_step_jit_vmap_consistency(scene, cfg, params):
     assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))
 
 
-def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_fixed(scene, cfg, params):
-    """In the fixed phase the servo targets follow the force loop alone: a tracked pose that
-    jumps by a millimetre every cycle changes nothing, and the reference pose for the
-    manipulation is the reading at release (before, eq. 1 integrated the difference between
-    the first reading and each later one into the targets of a welded object)."""
-    ctl = controller_mod.Controller(cfg, scene.kin)
-    obs = observe(scene, scene_mod.reset(scene), jax.random.PRNGKey(1), params.noise)
+def _fixed_phase(ctl, scene, cfg, params, obs, jumps):
     step = jax.jit(lambda c, o, t, k: ctl.step(c, o, t, k, params))
-    jumps = 1e-3 * jax.random.normal(jax.random.PRNGKey(2), (cfg.gait.fixed_cycles, 3))
     clean = noisy = ctl.init(jnp.asarray(scene.ctrl0), obs, params)
+    frames = []
     for t in range(cfg.gait.fixed_cycles):
         o = obs._replace(object_pos_m=obs.object_pos_m + jumps[t])
+        frames.append(np.asarray(o.object_pos_m))
         clean, z_clean, _ = step(clean, obs, jnp.asarray(t), jax.random.PRNGKey(0))
         noisy, z_noisy, _ = step(noisy, o, jnp.asarray(t), jax.random.PRNGKey(0))
         np.testing.assert_array_equal(np.asarray(z_noisy), np.asarray(z_clean))
-    np.testing.assert_array_equal(np.asarray(noisy.ref_pos_m), np.asarray(o.object_pos_m))
-    # released: the next cycle's eq. 1 acts on the error against that reference
-    t = jnp.asarray(cfg.gait.fixed_cycles)
-    _, z_next, _ = step(noisy, obs._replace(object_pos_m=o.object_pos_m + jnp.array([0.0, 1e-3, 0.0])), t,
-                        jax.random.PRNGKey(0))
-    assert not np.allclose(np.asarray(z_next), np.asarray(z_noisy))
+    return step, noisy, z_noisy, o, np.array(frames)
+
+
+def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_fixed(scene, params):
+    """In the fixed phase the servo targets follow the force loop alone: a tracked pose that
+    jumps by a millimetre every cycle changes nothing. Without the estimator the reference
+    pose for the manipulation is the reading at release (before, eq. 1 integrated the
+    difference between the first reading and each later one into the targets of a welded
+    object); with it (the default) the mean of the frames seen while held."""
+    jumps = 1e-3 * jax.random.normal(jax.random.PRNGKey(2), (30, 3))
+    for overrides in (["estimator.enabled=false"], []):
+        cfg = load_config(overrides=overrides)
+        ctl = controller_mod.Controller(cfg, scene.kin)
+        obs = read(scene, scene_mod.reset(scene), jax.random.PRNGKey(1), params.noise)
+        step, noisy, z_noisy, o, frames = _fixed_phase(ctl, scene, cfg, params, obs, jumps)
+        ref = frames[-1] if overrides else frames.mean(0)
+        np.testing.assert_allclose(np.asarray(noisy.ref_pos_m), ref, atol=1e-6)
+        # released: the next cycle's eq. 1 acts on the error against that reference
+        t = jnp.asarray(cfg.gait.fixed_cycles)
+        _, z_next, _ = step(noisy, obs._replace(object_pos_m=o.object_pos_m + jnp.array([0.0, 3e-3, 0.0])), t,
+                            jax.random.PRNGKey(0))
+        assert not np.allclose(np.asarray(z_next), np.asarray(z_noisy))

@@ -5,6 +5,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_regrasp import exploration
 from mjx_regrasp import params as params_mod
@@ -104,3 +105,43 @@ def test_raw_estimates_are_clipped_and_per_axis_is_the_papers():
     st = tx.init(jnp.zeros(3))
     out, _ = tx.update(jnp.array([300.0, 400.0, 0.0]), st)
     np.testing.assert_allclose(np.asarray(out), 0.1 * np.array([6.0, 8.0, 0.0]), rtol=1e-5)
+
+
+def test_a_branch_change_restarts_the_finite_differences():
+    """The hierarchy switching from phi_m (~5) to phi_s (~0.9) must not be differenced: the
+    cycle of the change estimates nothing, phi, c and phi_start take the new branch's values,
+    and the next estimate comes a full n cycles later, from the new branch's values alone."""
+    cfg = ExplorationConfig()
+    p = params_mod.section_from_config(cfg)
+    n = cfg.update_every
+    c0 = jnp.array([0.0, 0.0, R])
+    normal = jnp.array([0.0, 0.0, -1.0])
+    s = exploration.init(cfg, p, jax.random.PRNGKey(0), 5.0, c0, 0)
+    step = jax.jit(lambda s, phi, c, b: exploration.step(cfg, p, s, phi, c, normal, b))
+    for i in range(1, n - 1):  # on branch 0, no update yet
+        s, _ = step(s, 5.0 + 0.01 * i, c0 + jnp.array([1e-4 * i, 0.0, 0.0]), 0)
+    g_before, updates_before = np.asarray(s.g), int(s.updates)
+    c_switch = c0 + jnp.array([1e-4 * (n - 1), 0.0, 0.0])
+    s, _ = step(s, 0.9, c_switch, 1)  # the branch changes
+    assert int(s.restarts) == 1 and int(s.branch) == 1 and int(s.updates) == updates_before
+    np.testing.assert_array_equal(np.asarray(s.g), g_before)
+    assert float(s.phi) == pytest.approx(0.9) and float(s.phi_start) == pytest.approx(0.9)
+    np.testing.assert_array_equal(np.asarray(s.c), np.asarray(c_switch))
+    for i in range(1, n):  # n - 1 more cycles on branch 1: still no estimate
+        s, _ = step(s, 0.9, c_switch + jnp.array([1e-4 * i, 0.0, 0.0]), 1)
+        assert int(s.updates) == updates_before
+    s, _ = step(s, 0.95, c_switch + jnp.array([1e-4 * n, 0.0, 0.0]), 1)
+    assert int(s.updates) == updates_before + 1
+    # the estimate is (0.95 - 0.9) / 1 mm = 50 /m along the slide (palm x), smoothed by lambda;
+    # differenced across the change it would have been (0.95 - 5.09) / 1.9 mm, clipped to -100
+    lam = cfg.smoothing
+    np.testing.assert_allclose(np.asarray(s.g), lam * g_before + (1 - lam) * np.array([50.0, 0.0, 0.0]), rtol=1e-3)
+
+
+def test_without_a_branch_change_nothing_restarts():
+    cfg = ExplorationConfig()
+    p = params_mod.section_from_config(cfg)
+    s = exploration.init(cfg, p, jax.random.PRNGKey(0), 5.0, jnp.zeros(3), 1)
+    for _ in range(3 * cfg.update_every):
+        s, _ = exploration.step(cfg, p, s, 5.0, jnp.zeros(3), jnp.array([0.0, 0.0, -1.0]), 1)
+    assert int(s.restarts) == 0 and int(s.updates) == 3

@@ -56,3 +56,24 @@ def test_objective_modes():
     assert float(gq.objective(phi_m, phi_s, 1, thr, 0.5)) == pytest.approx(3.5)
     assert float(gq.objective(phi_m, phi_s, 2, thr)) == 2.0
     assert float(gq.objective(phi_m, phi_s, 3, thr)) == 5.0
+
+
+def test_stability_of_sets_leaves_each_contact_out():
+    pts = jnp.asarray(np.random.default_rng(0).standard_normal((4, 3)) * 0.02)
+    sets = np.asarray(gq.stability_of_sets(pts, 0.03))
+    for i in range(4):
+        mask = jnp.arange(4) != i
+        assert sets[i] == pytest.approx(float(gq.stability(pts, mask, 0.03)), rel=1e-5)
+
+
+def test_relative_stability_is_scale_free_and_the_branch_follows_the_threshold():
+    """phi_s of a set scaled by s changes as s^6 at a fixed L, so its ratio to its own value
+    at the initial grasp, which the controller follows, does not depend on the grasp's size."""
+    pts = jnp.asarray(np.random.default_rng(1).standard_normal((4, 3)) * 0.02)
+    moved = pts.at[0].add(jnp.array([0.003, 0.0, 0.0]))
+    for scale in (0.6, 1.0, 1.4):
+        ratio = gq.stability_of_sets(scale * moved, 0.03) / gq.stability_of_sets(scale * pts, 0.03)
+        np.testing.assert_allclose(np.asarray(ratio), np.asarray(gq.stability_of_sets(moved, 0.03)
+                                                                  / gq.stability_of_sets(pts, 0.03)), rtol=1e-4)
+    assert bool(gq.on_stability_branch(0.8, 0, 0.9)) and not bool(gq.on_stability_branch(0.95, 0, 0.9))
+    assert not bool(gq.on_stability_branch(0.1, 1, 0.9)) and bool(gq.on_stability_branch(2.0, 3, 0.9))

@@ -17,7 +17,7 @@ from mjx_regrasp.episode import Episode
 def test_params_types_are_the_traced_fields_in_order():
     p = params_mod.from_config(config_from_dict({}))
     with_traced = {name: cls for name, cls in sections().items() if traced_fields(cls)}
-    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise"}
+    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise", "estimator"}
     for name, cls in with_traced.items():
         assert type(getattr(p, name))._fields == tuple(f.name for f in traced_fields(cls))
 
@@ -71,7 +71,7 @@ def test_no_traced_value_is_read_from_the_config(scene):
     times = [0, sch.fixed, start + 1, start + sch.relax + 1, start + sch.relax + sch.move + 1]
 
     def control(ep):
-        fn = jax.jit(lambda d, t: ep.control(ep.init(d, 0, p)._replace(t=t), p)[1:3])
+        fn = jax.jit(lambda d, t: (lambda dec, z: (z, dec.info))(*ep.control(ep.init(d, 0, p)._replace(t=t), p)))
         return [fn(d0, jnp.asarray(t)) for t in times]
 
     for (z_a, info_a), (z_b, info_b) in zip(control(s_default), control(s_other)):

@@ -1,5 +1,7 @@
 """Tactile, vision and joint readings against C MuJoCo, and the noise model's statistics."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -8,9 +10,10 @@ import pytest
 from mujoco import mjx
 
 from mjx_regrasp import scene as scene_mod
-from mjx_regrasp.config import FINGERS, NoiseConfig
+from mjx_regrasp import sensors
+from mjx_regrasp.config import FINGERS, NoiseConfig, load_config
 from mjx_regrasp.params import section_from_config
-from mjx_regrasp.sensors import observe
+from mjx_regrasp.sensors import read
 
 NO_NOISE = section_from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0))
 DEFAULT_NOISE = section_from_config(NoiseConfig())
@@ -42,7 +45,7 @@ def mjx_state(scene, held_state):
 
 @pytest.fixture(scope="module")
 def observe_fn(scene):
-    return jax.jit(lambda d, k, n: observe(scene, d, k, n))
+    return jax.jit(lambda d, k, n: read(scene, d, k, n))
 
 
 def _c_contacts(scene, md):
@@ -86,13 +89,18 @@ def test_readings_match_c_mujoco(scene, held_state, mjx_state, observe_fn):
     np.testing.assert_allclose(np.asarray(obs.joint_pos_rad), held_state.qpos[scene.index.hand_qpos], atol=1e-6)
 
 
-def test_no_contact_reads_zero(scene, held_state, observe_fn):
+@pytest.fixture(scope="module")
+def free_state(scene, held_state):
+    """The held state with the object 10 cm lower: nothing touches."""
     md = mujoco.MjData(scene.mj_model)
     md.qpos[:] = held_state.qpos
-    md.qpos[scene.index.object_qpos[2]] -= 0.1  # object 10 cm lower: nothing touches
+    md.qpos[scene.index.object_qpos[2]] -= 0.1
     mujoco.mj_forward(scene.mj_model, md)
-    d = jax.jit(mjx.forward)(scene.model, mjx.put_data(scene.mj_model, md))
-    obs = observe_fn(d, jax.random.PRNGKey(1), DEFAULT_NOISE)
+    return jax.jit(mjx.forward)(scene.model, mjx.put_data(scene.mj_model, md))
+
+
+def test_no_contact_without_noise_reads_zero(free_state, observe_fn):
+    obs = observe_fn(free_state, jax.random.PRNGKey(1), NO_NOISE)
     assert not bool(jnp.any(obs.in_contact))
     assert float(jnp.abs(obs.contact_pos_m).max()) == 0.0
     assert float(jnp.abs(obs.normal_force_n).max()) == 0.0
@@ -100,7 +108,73 @@ def test_no_contact_reads_zero(scene, held_state, observe_fn):
 
 def _noise_batch(scene, d, noise, n=N_KEYS, seed=0):
     keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    return jax.jit(jax.vmap(lambda k: observe(scene, d, k, noise)))(keys)
+    return jax.jit(jax.vmap(lambda k: read(scene, d, k, noise)))(keys)
+
+
+def test_contact_presence_comes_from_the_measured_force(scene, free_state, mjx_state):
+    """Out of contact the force reading is noise (mean 0, the configured sigma) and a contact
+    is reported where that reading passes the threshold: P(N(0, 0.1) > 0.2) = 2.28 %; in a
+    2 N grasp every reading passes. A reported contact gives a position, none gives zeros."""
+    noise = NoiseConfig()  # force_std_n 0.1, touch_threshold_n 0.2
+    free = _noise_batch(scene, free_state, section_from_config(noise))
+    f = np.asarray(free.normal_force_n)
+    assert abs(f.mean()) < 4 * noise.force_std_n / np.sqrt(f.size)
+    np.testing.assert_allclose(f.std(), noise.force_std_n, rtol=0.03)
+    on = np.asarray(free.in_contact)
+    np.testing.assert_array_equal(on, f > noise.touch_threshold_n)
+    p = 0.0228  # 1 - Phi(2)
+    assert abs(on.mean() - p) < 4 * np.sqrt(p * (1 - p) / on.size)
+    pos = np.asarray(free.contact_pos_m)
+    assert np.all(np.abs(pos[~on]) == 0.0) and np.all(np.linalg.norm(pos[on], axis=-1) > 0)
+    held = _noise_batch(scene, mjx_state, section_from_config(noise), n=200)
+    assert bool(jnp.all(held.in_contact))
+
+
+def test_calibration_biases_are_constant_per_episode_and_of_the_configured_size(scene, mjx_state):
+    """A bias is drawn once from the episode key: the same in every cycle of an episode, its
+    magnitude as configured (pose and tactile offsets), +- the joint bias on every encoder."""
+    noise = section_from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0, object_pos_bias_m=0.002,
+                                            object_rot_bias_rad=0.02, joint_angle_bias_rad=0.02,
+                                            contact_pos_bias_m=0.001))
+    clean = sensors.read(scene, mjx_state, jax.random.PRNGKey(0), NO_NOISE)
+    s0 = sensors.init(scene, mjx_state, jax.random.PRNGKey(5), noise)
+    step = jax.jit(lambda s, k, t: sensors.observe(scene, s, mjx_state, k, noise, t))
+    readings = []
+    s = s0
+    for t in range(3):
+        s, o = step(s, jax.random.PRNGKey(100 + t), jnp.asarray(t))
+        readings.append(o)
+    for o in readings:
+        assert np.linalg.norm(np.asarray(o.object_pos_m - clean.object_pos_m)) == pytest.approx(0.002, abs=1e-6)
+        dq = np.abs(np.dot(np.asarray(o.object_quat), np.asarray(clean.object_quat)))
+        assert 2 * np.arccos(min(dq, 1.0)) == pytest.approx(0.02, abs=1e-4)
+        np.testing.assert_allclose(np.abs(np.asarray(o.joint_pos_rad - clean.joint_pos_rad)), 0.02, atol=1e-6)
+        np.testing.assert_allclose(np.linalg.norm(np.asarray(o.contact_pos_m - clean.contact_pos_m), axis=-1),
+                                   0.001, atol=1e-6)
+        np.testing.assert_array_equal(np.asarray(o.joint_pos_rad), np.asarray(readings[0].joint_pos_rad))
+    other = sensors.init(scene, mjx_state, jax.random.PRNGKey(6), noise).calibration
+    assert not np.allclose(np.asarray(other.object_pos_m), np.asarray(s0.calibration.object_pos_m))
+
+
+def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state):
+    """30 Hz against 100 Hz control, 3 cycles of latency: a frame is captured in cycles
+    0, 4, 7, 10, ... (t * 0.01 s * 30 crosses an integer) and delivered 3 cycles later;
+    between deliveries the observation repeats the last frame."""
+    cfg = load_config(overrides=["noise.vision_latency_cycles=3"])
+    sc = dataclasses.replace(scene, cfg=cfg)
+    noise = section_from_config(NoiseConfig(object_pos_std_m=0.001, vision_rate_hz=30.0))
+    step = jax.jit(lambda s, k, t: sensors.observe(sc, s, mjx_state, k, noise, t))
+    s = sensors.init(sc, mjx_state, jax.random.PRNGKey(0), noise)
+    fresh, pos = [], []
+    for t in range(20):
+        s, o = step(s, jax.random.PRNGKey(t), jnp.asarray(t))
+        fresh.append(bool(o.vision_fresh))
+        pos.append(np.asarray(o.object_pos_m))
+    captured = [t for t in range(20) if t == 0 or np.floor(t * 0.3 + 1e-6) > np.floor((t - 1) * 0.3 + 1e-6)]
+    assert [t for t in range(20) if fresh[t]] == [t + 3 for t in captured if t + 3 < 20]
+    for t in range(1, 20):
+        if not fresh[t]:
+            np.testing.assert_array_equal(pos[t], pos[t - 1])
 
 
 def test_noise_has_configured_mean_and_sigma(scene, mjx_state, observe_fn):
@@ -144,7 +218,7 @@ def test_both_backends_read_the_same(scene, warp_scene):
         d = scene_mod.reset(sc, 1)
         d = d.replace(qpos=jnp.asarray(md.qpos)[None], qvel=jnp.asarray(md.qvel)[None])
         d = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(sc.model, d)
-        readings.append(jax.vmap(lambda dd, sc=sc: observe(sc, dd, jax.random.PRNGKey(0), NO_NOISE))(d))
+        readings.append(jax.vmap(lambda dd, sc=sc: read(sc, dd, jax.random.PRNGKey(0), NO_NOISE))(d))
     jx, wp = readings
     np.testing.assert_array_equal(np.asarray(jx.in_contact), np.asarray(wp.in_contact))
     np.testing.assert_allclose(np.asarray(jx.normal_force_n), np.asarray(wp.normal_force_n), atol=0.02)
