@@ -21,7 +21,9 @@ from mjx_regrasp.config import ConfigError
 # amplifies that (measured: 2.5e-3 rad in the achieved rotation, i.e. 3 % of one 5 deg step, and
 # 0.02 N in one episode's force-error RMS, for another chunk size and for a 2-device mesh alike).
 # Per-episode values are therefore equal only to these tolerances in float32. Tolerances by unit:
-CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2}
+# stability_branch_fraction counts exploring cycles below a threshold: where phi_s grazes it,
+# float32 rounding moves the crossing by a few cycles (measured 2 of a tiny episode's 20)
+CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2, "branch_fraction": 0.2}
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
 

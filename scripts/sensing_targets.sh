@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Issue 12's targets on the CPU (no GPU was lent): one `mjx-regrasp episode` run per case,
+# 64 noisy episodes each (the e case fewer: 36 gait cycles), sim.impl=mujoco (C MuJoCo on all
+# cores around the batched controller: the faster CPU backend, the same statistics as MJX).
+# Usage: bash scripts/sensing_targets.sh OUTDIR [CASE ...]   (default: every case)
+set -euo pipefail
+OUT=${1:?OUTDIR}; shift
+MJX=${MJX:-.venv/bin/mjx-regrasp}
+N=${N:-64}
+POSE="--set noise.object_pos_std_m=0.001 --set noise.object_rot_std_rad=0.01"
+BIAS="--set noise.object_pos_bias_m=0.002 --set noise.object_rot_bias_rad=0.02 --set noise.joint_angle_bias_rad=0.02"
+SPEED="--set gait.move_speed_rad_s=0.1090830782496456"   # 5 deg over 80 cycles of 10 ms
+declare -A CASES=(
+  [a]="$POSE"
+  [a_raw]="$POSE --set estimator.enabled=false"
+  [b]="$POSE $BIAS"
+  [c]="$POSE --set noise.vision_rate_hz=30 --set noise.vision_latency_cycles=3"
+  [d2]="$SPEED --set gait.rotation_step_rad=0.034907"
+  [d6]="$SPEED --set gait.rotation_step_rad=0.113446"
+  [d10]="$SPEED --set gait.rotation_step_rad=0.174533"
+  [f]=""
+  [e]="--set gait.cycles=36 --set gait.reposition=true --set episode.log_every=50"
+)
+names=("$@"); [ ${#names[@]} -gt 0 ] || names=(a a_raw b c d2 d6 d10 f e)
+mkdir -p "$OUT"
+for c in "${names[@]}"; do
+  n=$N; [ "$c" = e ] && n=${N_E:-8}
+  rm -rf "${OUT:?}/$c"
+  start=$(date +%s)
+  # shellcheck disable=SC2086
+  $MJX episode --out "$OUT/$c" --set sim.impl=mujoco --set episode.batch="$n" ${CASES[$c]} 2>&1 | grep -v Warning | tail -4
+  echo "case $c: $n episodes, $(( $(date +%s) - start )) s" | tee -a "$OUT/times.txt"
+done
