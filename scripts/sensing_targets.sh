@@ -18,10 +18,12 @@ declare -A CASES=(
   [d2]="$SPEED --set gait.rotation_step_rad=0.034907"
   [d6]="$SPEED --set gait.rotation_step_rad=0.113446"
   [d10]="$SPEED --set gait.rotation_step_rad=0.174533"
+  [d6r]="$SPEED --set gait.rotation_step_rad=0.113446 --set gait.reposition=true"
+  [d10r]="$SPEED --set gait.rotation_step_rad=0.174533 --set gait.reposition=true"
   [f]=""
   [e]="--set gait.cycles=36 --set gait.reposition=true --set episode.log_every=50"
 )
-names=("$@"); [ ${#names[@]} -gt 0 ] || names=(a a_raw b c d2 d6 d10 f e)
+names=("$@"); [ ${#names[@]} -gt 0 ] || names=(a a_raw b c d2 d6 d10 d6r d10r f e)
 mkdir -p "$OUT"
 for c in "${names[@]}"; do
   n=$N; [ "$c" = e ] && n=${N_E:-8}
