@@ -88,8 +88,8 @@ def _errors(world, out):
 
 
 # bounds with margin over what the filter gave on these motions when the test was written
-# (the defaults, seeds 0-5, worst: 0.57 mm and 0.0097 rad max, 0.29 mm and 0.0034 rad RMS;
-# exact vision 6e-6 rad; 30 Hz-like frames 3 cycles late, seeds 0-2: 0.69 mm, 0.0155 rad)
+# (the defaults, seeds 0-5, worst: 0.54 mm and 0.0097 rad max, 0.33 mm and 0.0034 rad RMS;
+# exact vision 6e-6 rad; 30 Hz-like frames 3 cycles late, seeds 0-2: 0.56 mm, 0.0155 rad)
 NOISY_POS_MAX_M = 0.8e-3
 NOISY_ROT_MAX_RAD = 0.013
 NOISY_POS_RMS_M = 0.45e-3
