@@ -212,7 +212,8 @@ class EstimatorConfig(_Section):
     vision_rot_std_min_rad: float = _field(1e-4, 0.0, 1.0, lo_open=True, traced=True)
     odom_pos_std_m: float = _field(1e-5, 0.0, 0.01, lo_open=True, traced=True, doc="per cycle")
     odom_rot_std_rad: float = _field(3e-4, 0.0, 0.1, lo_open=True, traced=True, doc="per cycle")
-    odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True, doc="initial std of the creep factors k (per palm axis)")
+    odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True,
+                                   doc="initial std of the creep factors k (per palm axis)")
     odom_scale_walk_std: float = _field(1e-3, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
     gate_sigma: float = _field(0.0, 0.0, 100.0, traced=True,
                                doc="drop a vision frame whose innovation exceeds this many sigma (0: never)")

@@ -61,7 +61,7 @@ class ControlInfo(NamedTuple):
     explore: exploration.ExploreState
     object_pos_m: jax.Array  # (3,) the pose the controller used (estimate or vision)
     object_quat: jax.Array  # (4,)
-    odom_scale: jax.Array  # () the estimator's creep factor k
+    odom_scale: jax.Array  # (3,) the estimator's creep factors k, per palm axis
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle (palm frame)
 
 

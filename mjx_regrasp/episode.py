@@ -119,7 +119,7 @@ class LogRow(NamedTuple):
     estimate_pos_error_m: jax.Array  # true vs believed object position
     estimate_rot_error_rad: jax.Array
     stability_branch: jax.Array  # the objective followed phi_s
-    odom_scale: jax.Array  # the estimator's creep factor k
+    odom_scale: jax.Array  # (3,) the estimator's creep factors k, per palm axis
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle, palm frame
 
 

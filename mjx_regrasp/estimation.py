@@ -154,7 +154,8 @@ def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, points:
                       prev_valid=valid, odom_rotvec_rad=w)
 
 
-def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax.Array, fresh: jax.Array) -> EstimatorState:
+def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax.Array,
+            fresh: jax.Array) -> EstimatorState:
     """Fuse a delivered vision frame (it shows the pose of the oldest history entry)."""
     nu = jnp.concatenate([z_pos - s.hist_pos_m[-1], quat_to_rotvec(quat_mul(z_quat, quat_conj(s.hist_quat[-1])))])
     v = jnp.diag(jnp.repeat(s.vision_var, 3))

@@ -77,5 +77,6 @@ def _check_complete() -> None:
 
 
 _check_complete()
-__all__ = ["ControllerParams", "ExploreParams", "NoiseParams", "EstimatorParams", "Params", "from_config", "section_from_config",
+__all__ = ["ControllerParams", "ExploreParams", "NoiseParams", "EstimatorParams", "Params", "from_config",
+           "section_from_config",
            "stack", "broadcast"]

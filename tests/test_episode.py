@@ -4,7 +4,7 @@ cycle with the paper's noise and meet the paper's error bounds."""
 import jax
 import jax.numpy as jnp
 import numpy as np
-from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD, TINY
+from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
 
 from mjx_regrasp import experiments, gait
 from mjx_regrasp.config import load_config

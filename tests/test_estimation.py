@@ -29,10 +29,11 @@ def _turn(t):
     return TURN_RAD / 4 * (k + ramp * ramp * (3 - 2 * ramp))
 
 
-def _world(seed, pos_std, rot_std, bias_pos=np.zeros(3), bias_rot=np.zeros(3), rate_every=1, latency=0):
+def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0, 0.0), rate_every=1, latency=0):
     """Per cycle: the true pose, the tips (rotating TIP_SHARE of the turn about the object
     centre), and the frame delivered (noisy, biased, every `rate_every` cycles, `latency` late)."""
     rng = np.random.default_rng(seed)
+    bias_pos, bias_rot = np.asarray(bias_pos), np.asarray(bias_rot)
     p0 = np.array([0.01, -0.04, 0.126])
     q0 = np.array([0.5, 0.5, 0.5, 0.5])
     axis = np.array([0.0, 1.0, 0.0])
@@ -46,7 +47,8 @@ def _world(seed, pos_std, rot_std, bias_pos=np.zeros(3), bias_rot=np.zeros(3), r
         r_tip = np.asarray(quat_to_mat(quat_from_rotvec(jnp.asarray(axis * th * TIP_SHARE))))
         tips.append(p0 + TIPS_LOCAL @ r_tip.T)
         zp = p0 + bias_pos + pos_std * rng.standard_normal(3)
-        zq = np.asarray(quat_mul(jnp.asarray(q), quat_from_rotvec(jnp.asarray(bias_rot + rot_std * rng.standard_normal(3)))))
+        noise_rot = quat_from_rotvec(jnp.asarray(bias_rot + rot_std * rng.standard_normal(3)))
+        zq = np.asarray(quat_mul(jnp.asarray(q), noise_rot))
         captured.append((zp, zq, t % rate_every == 0))
         zp, zq, new = captured[max(t - latency, 0)]
         new = new and t >= latency
@@ -82,8 +84,8 @@ def _errors(world, out):
     tp, tq, *_ = world
     pos, quat = np.asarray(out[1][0]), np.asarray(out[1][1])
     ep = np.linalg.norm(pos - tp, axis=-1)
-    er = np.linalg.norm(np.asarray(quat_to_rotvec(quat_mul(jnp.asarray(tq), jnp.asarray(quat) * jnp.array([1, -1, -1, -1])))),
-                        axis=-1)
+    conj = jnp.asarray(quat) * jnp.array([1, -1, -1, -1])
+    er = np.linalg.norm(np.asarray(quat_to_rotvec(quat_mul(jnp.asarray(tq), conj))), axis=-1)
     return ep, er
 
 
