@@ -66,7 +66,6 @@ class Accumulators(NamedTuple):
     rotation_achieved_rad: jax.Array  # unwrapped, accumulated per cycle
     release_pos_m: jax.Array  # (3,) true pose at release (the last welded cycle)
     release_quat: jax.Array  # (4,)
-    prev_quat: jax.Array  # (4,) true orientation of the last cycle
     exploring_cycles: jax.Array
     stability_cycles: jax.Array
     est_pos_err_max_m: jax.Array
@@ -171,7 +170,7 @@ class Episode:
             force_err_sq_n2=jnp.asarray(0.0), force_err_count=jnp.asarray(0),
             dropped=jnp.asarray(False), diverged=jnp.asarray(False), regrasps_completed=jnp.asarray(0),
             explore_phi_gain=jnp.zeros(max(v, 1)), explore_cycles=jnp.zeros(max(v, 1), jnp.int32),
-            rotation_achieved_rad=zero, release_pos_m=p0, release_quat=q0, prev_quat=q0,
+            rotation_achieved_rad=zero, release_pos_m=p0, release_quat=q0,
             exploring_cycles=jnp.asarray(0), stability_cycles=jnp.asarray(0), est_pos_err_max_m=zero,
             est_rot_err_max_rad=zero, est_pos_err_sq_m2=zero, est_rot_err_sq_rad2=zero, est_count=jnp.asarray(0),
         )
@@ -212,14 +211,15 @@ class Episode:
         ref_pos = jnp.where(welded, pos, s.acc.release_pos_m)
         ref_quat = jnp.where(welded, quat, s.acc.release_quat)
         target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array(X_AXIS) * info.phase.rotation_rad))
-        # the estimate is of the state its readings came from (before this cycle's physics)
+        # the state this cycle's readings came from (before its physics): the estimate is of
+        # it, and the turn since it is this cycle's step of the unwrapped rotation
         pos_seen, quat_seen = scene_mod.object_pose_palm(self.scene, s.data)
         est_pos_err, est_rot_err = estimation.pose_error(pos_seen, quat_seen, info.object_pos_m, info.object_quat)
         return _Truth(
             pos=pos, quat=quat, found=found, force=force, contact=cpos,
             pos_err=jnp.linalg.norm(pos - ref_pos),
             ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
-            rotation_step=rotation_about_x(s.acc.prev_quat, quat), target_pos=ref_pos,
+            rotation_step=rotation_about_x(quat_seen, quat), target_pos=ref_pos,
             est_pos_err=est_pos_err, est_rot_err=est_rot_err,
         )
 
@@ -252,7 +252,7 @@ class Episode:
             explore_cycles=a.explore_cycles.at[visit].set(
                 jnp.where(end_explore, info.explore.converged_at, a.explore_cycles[visit])),
             rotation_achieved_rad=a.rotation_achieved_rad + jnp.where(dropped, 0.0, tr.rotation_step),
-            release_pos_m=tr.target_pos, release_quat=jnp.where(welded, tr.quat, a.release_quat), prev_quat=tr.quat,
+            release_pos_m=tr.target_pos, release_quat=jnp.where(welded, tr.quat, a.release_quat),
             exploring_cycles=a.exploring_cycles + exploring.astype(jnp.int32),
             stability_cycles=a.stability_cycles + (exploring & info.stability_branch).astype(jnp.int32),
             est_pos_err_max_m=jnp.where(manip, jnp.maximum(a.est_pos_err_max_m, tr.est_pos_err), a.est_pos_err_max_m),

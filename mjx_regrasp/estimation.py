@@ -129,7 +129,7 @@ def kabsch(a: jax.Array, b: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Arr
     u, _, vt = jnp.linalg.svd(h)
     d = jnp.sign(jnp.linalg.det(vt.T @ u.T))
     d = jnp.where(d == 0, 1.0, d)
-    r = vt.T @ jnp.diag(jnp.array([1.0, 1.0, 0.0]) + jnp.array([0.0, 0.0, 1.0]) * d) @ u.T
+    r = vt.T @ jnp.diag(jnp.stack([1.0, 1.0, d])) @ u.T
     return r, ca, cb
 
 
@@ -161,8 +161,9 @@ def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax
     v = jnp.diag(jnp.repeat(s.vision_var, 3))
     h = jnp.eye(6, N_ERR)  # vision sees the present pose
     sm = h @ s.cov @ h.T + v
-    k = s.cov @ h.T @ jnp.linalg.inv(sm)
-    m2 = nu @ jnp.linalg.solve(sm, nu)
+    sm_inv = jnp.linalg.inv(sm)  # one 6x6 inverse for the gain and the gate
+    k = s.cov @ h.T @ sm_inv
+    m2 = nu @ sm_inv @ nu
     accept = fresh & ((p.gate_sigma <= 0) | (m2 <= p.gate_sigma**2))
     delta = jnp.where(accept, k @ nu, 0.0)
     ik = jnp.eye(N_ERR) - k @ h
