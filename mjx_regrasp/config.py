@@ -116,6 +116,8 @@ class SimConfig(_Section):
     substeps: int = _field(5, 1, 100, doc="physics steps per control cycle")
     solver_iterations: int = _field(20, 1, 200)
     ls_iterations: int = _field(10, 1, 100)
+    cone: str = _field("elliptic", choices=("elliptic", "pyramidal"), doc="friction cone (MuJoCo option)")
+    impratio: float = _field(10.0, 1.0, 100.0, doc="frictional-to-normal impedance ratio (MuJoCo option)")
     contacts_per_world: int = _field(24, 1, 512, doc="warp: contact slots per episode")
     constraints_per_world: int = _field(192, 1, 4096, doc="warp: constraint rows per episode")
 
