@@ -24,7 +24,7 @@ fi
   python3 -c "import jax, mujoco, mujoco.mjx; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
   python3 -c "import warp; print('warp', warp.__version__)" 2>&1 | tail -1
   git log -1 --format='commit %H %s' 2>/dev/null; git status --short | head -5; } | tee "$WORK/gpu.txt"
-pack() { tar czf "$OUT/results.tgz" -C "$WORK" --exclude='*.npz' . ; cp "$WORK"/*.log "$WORK/gpu.txt" "$OUT/" 2>/dev/null; true; }
+pack() { tar czf "$OUT/results.tgz" -C "$WORK" --exclude='*.npz' --exclude=chunks . ; cp "$WORK"/*.log "$WORK/gpu.txt" "$OUT/" 2>/dev/null; true; }
 trap pack EXIT
 bench() {
   local name=$1 t=$2; shift 2

@@ -9,7 +9,7 @@ bench c_iter5 45 $B --set sim.solver_iterations=5
 bench c_ls5 45 $B --set sim.ls_iterations=5
 bench c_pyramidal 45 $B --set sim.cone=pyramidal
 bench c_impratio1 45 $B --set sim.impratio=1
-bench c_njmax96 45 $B --set sim.constraints_per_world=96 --set sim.contacts_per_world=12
+bench c_njmax96 45 $B --set sim.constraints_per_world=96 --set sim.contacts_per_world=16
 sweep paper_iter10 60 sweeps/paper.toml --set sim.impl=warp --set sim.solver_iterations=10
 sweep paper_pyramidal 60 sweeps/paper.toml --set sim.impl=warp --set sim.cone=pyramidal
 sweep tracking 60 sweeps/tracking.toml --set sim.impl=warp --set episodes_per_point=256
