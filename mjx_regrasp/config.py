@@ -76,8 +76,6 @@ def _check_value(key: str, value: Any, ftype: Any, meta: Mapping[str, Any]) -> A
             raise ConfigError(f"{key}: expected a list, got {value!r}")
         if len(args) == 2 and args[1] is Ellipsis:
             elem_types = [args[0]] * len(value)
-            if not value:
-                raise ConfigError(f"{key}: expected a non-empty list")
         else:
             elem_types = list(args)
             if len(value) != len(elem_types):
@@ -128,38 +126,74 @@ class SimConfig(_Section):
 
 @dataclasses.dataclass(frozen=True)
 class ObjectConfig(_Section):
+    """The unknown object (objects.py): only the experiment's set-up sees these values,
+    never the controller. Sizes are half extents along the object's axes: a sphere uses
+    the first (its radius); an ellipsoid all three (semi-axes); a capsule and a cylinder
+    the first as radius and the third as half length end to end (the second is unused);
+    the egg (a convex mesh) the first two as the half widths of its widest cross-section
+    and the third as its half length, blunt end at +z."""
+
     _key = "object"
-    radius_m: float = _field(0.025, 0.015, 0.04, doc="sphere radius (the paper: 5 cm diameter)")
+    shape: str = _field("sphere", choices=("sphere", "ellipsoid", "capsule", "cylinder", "egg"))
+    half_extents_m: tuple[float, float, float] = _field((0.025, 0.025, 0.025), 0.005, 0.05,
+                                                        doc="the paper: a 5 cm sphere")
     mass_kg: float = _field(0.05, 0.001, 0.5)
     friction: float = _field(1.0, 0.05, 3.0, doc="sliding friction coefficient")
     torsional_friction_m: float = _field(0.005, 0.0, 0.05)
     rolling_friction_m: float = _field(1e-4, 0.0, 0.01)
 
+    def validate(self):
+        hx, _, hz = self.half_extents_m
+        if self.shape == "capsule" and hz < hx:
+            raise ConfigError(f"object.half_extents_m: a capsule's half length (third, {hz}) must be at least "
+                              f"its radius (first, {hx})")
+
+    @property
+    def radius_m(self) -> float:
+        """The sphere's radius (the first half extent)."""
+        return self.half_extents_m[0]
+
 
 @dataclasses.dataclass(frozen=True)
 class GraspConfig(_Section):
-    """Where the object starts and where each fingertip first touches it (paper: known)."""
+    """Where the object starts and where each fingertip first touches it (paper: known).
+
+    By default both are found by grasp synthesis (grasp_synthesis.py) from the object as
+    the experimenter placed it; an explicit `object_pos_palm_m` and/or `azimuth_rad` is
+    used as given (and checked)."""
 
     _key = "grasp"
-    # where the finger links clear the sphere (2.4 mm, the middle finger's proximal link):
-    # at (0.01, -0.045, 0.13) the middle finger's middle link pressed 1.4 mm into it, an
-    # unsensed fifth contact; at x = 0.012 the fore finger's abduction reaches its limit
-    # within the first gait cycle (its force then leaves the plan: RMS error 0.13 N, not 0.06)
-    object_pos_palm_m: tuple[float, float, float] = _field((0.01, -0.04, 0.126), -0.2, 0.2)
+    # [] = synthesised. The synthesis starts from grasp_synthesis.SEED_* (the hand-tuned
+    # grasp of the 5 cm sphere) and keeps it where every constraint holds.
+    object_pos_palm_m: tuple[float, ...] = _field((), -0.2, 0.2, doc="object centre in the palm frame; "
+                                                  "[] = found by grasp synthesis")
     # contact directions from the object centre, as angles about the palm y axis from +z
-    # towards +x, in FINGERS order (th, ff, mf, rf). A cross on the horizontal great circle:
-    # thumb opposite the middle finger, fore and ring fingers at +-75 deg, so that ANY three
-    # fingers hold the sphere (each passive set's centroid forces lie within 30 deg of the
-    # inward normals: inside a mu = 1 friction cone, with margin for the weight)
-    azimuth_rad: tuple[float, float, float, float] = _field((math.pi, 1.309, 0.0, -1.309), -7.0, 7.0)
-    # the object's frame in the palm frame at the start: x along palm y (vertical), so the
-    # paper's "rotate about the object's x axis" turns the sphere in the grasp plane
-    object_quat_palm: tuple[float, float, float, float] = _field((0.5, 0.5, 0.5, 0.5), -1.0, 1.0)
+    # towards +x, in FINGERS order (th, ff, mf, rf); [] = found by grasp synthesis
+    azimuth_rad: tuple[float, ...] = _field((), -7.0, 7.0, doc="[] = found by grasp synthesis")
+    # the object's frame in the palm frame at the start; [] = grasp synthesis turns the seed
+    # orientation (x along palm y, so the paper's "rotate about the object's x axis" turns
+    # the object in the grasp plane) about that axis as it needs
+    object_quat_palm: tuple[float, ...] = _field((), -1.0, 1.0, doc="[] = found by grasp synthesis")
     squeeze_m: float = _field(0.002, 0.0, 0.01, doc="servo target inside the surface: the initial grip")
     ik_tolerance_m: float = _field(1e-4, 1e-7, 1e-2, doc="grasp solution must reach its points this well")
     link_clearance_m: float = _field(0.001, -1.0, 0.05, doc="every finger link but the tips must clear "
                                      "the object by this at the initial grasp (only the tips sense contact); "
                                      "negative: links may be inside it by that much")
+    joint_margin: float = _field(0.05, 0.0, 0.4, doc="every joint this fraction of its range inside its limits "
+                                 "at the initial grasp")
+    cone_fraction: float = _field(0.85, 0.05, 1.0, doc="every passive set's planned forces (towards its contact "
+                                  "centroid) within this fraction of the friction cone's half angle")
+    min_sigma: float = _field(0.05, 0.0, 10.0, doc="every passive set's smallest grasp-matrix singular value "
+                              "(grasp_quality.sigma_min) at least this: no near-degenerate set")
+
+    def validate(self):
+        if len(self.object_pos_palm_m) not in (0, 3):
+            raise ConfigError(f"grasp.object_pos_palm_m: expected [] or 3 values, got {len(self.object_pos_palm_m)}")
+        if len(self.object_quat_palm) not in (0, 4) or (self.object_quat_palm and not any(self.object_quat_palm)):
+            raise ConfigError(f"grasp.object_quat_palm: expected [] or a non-zero quaternion of 4 values, "
+                              f"got {list(self.object_quat_palm)}")
+        if len(self.azimuth_rad) not in (0, len(FINGERS)):
+            raise ConfigError(f"grasp.azimuth_rad: expected [] or {len(FINGERS)} values, got {len(self.azimuth_rad)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -300,8 +334,12 @@ class GaitConfig(_Section):
                                       "the turn from the release direction")
     reposition_clearance_m: float = _field(0.003, 0.0, 0.05, doc="lift-off height of the returning fingertip")
     reposition_speed_m_s: float = _field(0.04, 1e-4, 1.0, doc="speed limit of the returning fingertip")
+    return_approach_m: float = _field(0.006, 0.0, 0.05, doc="the returning tip comes in along the remembered "
+                                      "normal until it touches, at most this far past its hover point")
 
     def validate(self):
+        if not self.order:
+            raise ConfigError("gait.order: expected at least one finger")
         if len(set(self.order)) != len(self.order):
             raise ConfigError(f"gait.order: fingers must not repeat, got {list(self.order)}")
 

@@ -158,39 +158,91 @@ METRICS = ("success_rate", "drop_rate", "position_error_max_m", "orientation_err
            "force_error_rms_n", "regrasps_completed")
 
 
+def _label(v) -> str:
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(f"{float(x) * 1e3:g}" for x in v) + "] mm" if len(v) and not isinstance(v[0], str) \
+            else str(list(v))
+    return f"{v:g}" if isinstance(v, (int, float, np.floating)) and not isinstance(v, bool) else str(v)
+
+
+def _metric_panel(ax, x, df, metric, label):
+    if metric.endswith("_rate"):  # fractions of all episodes, Wilson intervals
+        kind = metric.removesuffix("_rate")
+        y, lo, hi = df[metric], df[f"{kind}_ci_low"], df[f"{kind}_ci_high"]
+    else:
+        y, lo, hi = df[f"{metric}_mean"], df[f"{metric}_ci_low"], df[f"{metric}_ci_high"]
+    line = ax.plot(x, y, "o-", ms=4, label=label)[0]
+    ax.fill_between(x, lo.to_numpy(float), hi.to_numpy(float), color=line.get_color(), alpha=0.2)
+    ax.set_title(metric + ("" if metric.endswith("_rate") else " (held)"), fontsize=9)
+
+
 def plot_sweep(store: Path, out: Path | None = None) -> list[Path]:
+    """Every metric against every swept axis (numbers on a numeric scale, strings and
+    booleans as categories; list values such as half extents only label the lines), and,
+    when the object's shape is swept, success and drops against its size per shape."""
     store = Path(store)
     out = store / "plots" if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = pd.read_parquet(store / "summary.parquet")
     manifest = read_manifest(store)
     axes = list(manifest["points"][0].keys()) if manifest["points"] else []
+    for a in axes:  # list-valued axes as labels (hashable, readable)
+        if summary[a].map(lambda v: isinstance(v, (list, tuple, np.ndarray))).any():
+            summary[a] = summary[a].map(_label)
+    numeric = {a: pd.api.types.is_numeric_dtype(summary[a]) and not pd.api.types.is_bool_dtype(summary[a])
+               for a in axes}
     written = []
+    title = (f"{manifest['spec']['name']}: mean and 95 % interval per point "
+             f"(success, drops: Wilson; metrics: t over held episodes)")
     for axis in axes:
+        if not numeric[axis] and summary[axis].nunique() > 12:
+            continue  # a label per point: nothing to draw a line through
         others = [a for a in axes if a != axis]
         fig, panels = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.6))
+        cats = sorted(summary[axis].unique(), key=str) if not numeric[axis] else None
         groups = summary.groupby(others) if others else [((), summary)]
         for label, df in groups:
-            df = df.sort_values(axis)
-            x = df[axis].to_numpy(float)
-            name = ", ".join(f"{o}={v:g}" for o, v in zip(others, np.atleast_1d(label))) if others else None
+            df = df.sort_values(axis) if numeric[axis] else df.assign(_x=df[axis].map(cats.index)).sort_values("_x")
+            x = df[axis].to_numpy(float) if numeric[axis] else df["_x"].to_numpy(float)
+            name = ", ".join(f"{o}={_label(v)}" for o, v in zip(others, np.atleast_1d(label))) if others else None
             for ax, metric in zip(panels, METRICS):
-                if metric.endswith("_rate"):  # fractions of all episodes, Wilson intervals
-                    kind = metric.removesuffix("_rate")
-                    y, lo, hi = df[metric], df[f"{kind}_ci_low"], df[f"{kind}_ci_high"]
-                else:
-                    y, lo, hi = df[f"{metric}_mean"], df[f"{metric}_ci_low"], df[f"{metric}_ci_high"]
-                line = ax.plot(x, y, "o-", ms=4, label=name)[0]
-                ax.fill_between(x, lo.to_numpy(float), hi.to_numpy(float), color=line.get_color(), alpha=0.2)
+                _metric_panel(ax, x, df, metric, name)
                 ax.set_xlabel(axis)
-                ax.set_title(metric + ("" if metric.endswith("_rate") else " (held)"), fontsize=9)
+                if cats is not None:
+                    ax.set_xticks(range(len(cats)), [str(c) for c in cats], rotation=30, fontsize=7)
         if others and len(summary.groupby(others)) <= 8:
             panels[0].legend(fontsize=7)
-        fig.suptitle(f"{manifest['spec']['name']}: mean and 95 % interval per point "
-                     f"(success, drops: Wilson; metrics: t over held episodes)", fontsize=10)
+        fig.suptitle(title, fontsize=10)
         fig.tight_layout()
         path = out / f"vs_{axis.replace('.', '_')}.png"
         fig.savefig(path, dpi=100)
         plt.close(fig)
         written.append(path)
+    if "object.shape" in axes and "object_extent_m" in summary:
+        written.append(plot_shapes(summary, manifest, out / "shapes.png"))
     return written
+
+
+def plot_shapes(summary: pd.DataFrame, manifest: dict, path: Path) -> Path:
+    """Success, drop and no-grasp rates against the object's size, one line per shape (and
+    per value of any other axis), Wilson 95 % intervals."""
+    axes = [a for a in manifest["points"][0] if a not in ("object.shape", "object.half_extents_m")]
+    fig, panels = plt.subplots(1, 3, figsize=(13, 3.8))
+    keys = ["object.shape", *axes]
+    for label, df in summary.groupby(keys):
+        label = label if isinstance(label, tuple) else (label,)
+        df = df.sort_values("object_extent_m")
+        x = df["object_extent_m"].to_numpy(float) * 100
+        name = ", ".join([str(label[0])] + [f"{a}={_label(v)}" for a, v in zip(axes, label[1:])])
+        for ax, metric in zip(panels, ("success_rate", "drop_rate")):
+            _metric_panel(ax, x, df, metric, name)
+        panels[2].plot(x, df["no_grasp"] / df["n"], "o-", ms=4, label=name)
+        panels[2].set_title("no grasp found (fraction)", fontsize=9)
+    for ax in panels:
+        ax.set_xlabel("object size across [cm]")
+    panels[0].legend(fontsize=7)
+    fig.suptitle(f"{manifest['spec']['name']}: by shape and size", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

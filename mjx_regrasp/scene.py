@@ -14,6 +14,7 @@ Batched model variants (object and grasp values per episode) are in `models`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib.resources
 from pathlib import Path
 
@@ -23,7 +24,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from . import hand_model, kinematics
+from . import grasp_synthesis, hand_model, kinematics, objects
 from .config import FINGERS, Config, ConfigError
 from .spatial import quat_mul
 
@@ -32,7 +33,14 @@ HAND_FILE = "shadow_e3m5_right.xml"
 OBJECT_BODY = "object"
 OBJECT_GEOM = "object"
 HOLD_WELD = "hold_object"
-TOUCH_DEPTH_M = 2e-4
+OBJECT_MESH = "object_mesh"
+# MJX has no ellipsoid-box or cylinder-box collision (the palm is a box): for these shapes
+# the palm and the object do not collide, in every backend alike. Grasp synthesis keeps the
+# palm `grasp.link_clearance_m` away at the start, as every link; a dropped object falls
+# through the palm, which changes nothing that is measured.
+NO_PALM_COLLISION = ("ellipsoid", "cylinder")
+GEOM_TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+              "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER}
 
 
 class ModelError(RuntimeError):
@@ -64,8 +72,11 @@ def palm_pose(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy()
 
 
-def build_mj_model(cfg: Config, path: Path | None = None) -> mujoco.MjModel:
-    """Compile the scene with the configured object, start pose and solver options."""
+def build_mj_model(cfg: Config, path: Path | None = None, object_pos_palm_m=None,
+                   object_quat_palm=None) -> mujoco.MjModel:
+    """Compile the scene with the configured object, start pose and solver options. The
+    object's centre: `object_pos_palm_m`, else grasp.object_pos_palm_m, else the synthesis
+    seed (make_scene places it where grasp synthesis says)."""
     path = models_dir() / SCENE_FILE if path is None else Path(path)
     spec = _load_spec(path)
     try:
@@ -77,7 +88,20 @@ def build_mj_model(cfg: Config, path: Path | None = None) -> mujoco.MjModel:
     if geom is None or body is None or weld is None:
         raise ModelError(f"model file {path} lacks '{OBJECT_GEOM}' geom, '{OBJECT_BODY}' body or '{HOLD_WELD}' weld")
     o = cfg.object
-    geom.size = [o.radius_m, 0.0, 0.0]
+    if o.shape == "egg":
+        verts, faces = objects.egg_mesh(o.half_extents_m)
+        mesh = spec.add_mesh()
+        mesh.name = OBJECT_MESH
+        mesh.uservert = verts.reshape(-1).tolist()
+        mesh.userface = faces.reshape(-1).tolist()
+        geom.type = mujoco.mjtGeom.mjGEOM_MESH
+        geom.meshname = OBJECT_MESH
+    else:
+        geom.type = GEOM_TYPES[o.shape]
+        geom.size = objects.geom_size(o)
+    if o.shape in NO_PALM_COLLISION:
+        exclude = spec.add_exclude()
+        exclude.bodyname1, exclude.bodyname2 = kinematics.PALM_BODY, OBJECT_BODY
     geom.mass = o.mass_kg
     geom.friction = [o.friction, o.torsional_friction_m, o.rolling_friction_m]
     spec.option.timestep = cfg.sim.timestep_s
@@ -87,10 +111,14 @@ def build_mj_model(cfg: Config, path: Path | None = None) -> mujoco.MjModel:
     spec.option.impratio = cfg.sim.impratio
     m = spec.compile()
     palm_pos, palm_rot = palm_pose(m)
-    body.pos = palm_pos + palm_rot @ np.asarray(cfg.grasp.object_pos_palm_m)
+    if object_pos_palm_m is None:
+        object_pos_palm_m = cfg.grasp.object_pos_palm_m or grasp_synthesis.SEED_CENTRE_M
+    body.pos = palm_pos + palm_rot @ np.asarray(object_pos_palm_m, float)
     palm_quat = np.zeros(4)
     mujoco.mju_mat2Quat(palm_quat, palm_rot.reshape(-1))
-    obj_quat = np.asarray(cfg.grasp.object_quat_palm, dtype=float)
+    if object_quat_palm is None:
+        object_quat_palm = cfg.grasp.object_quat_palm or grasp_synthesis.SEED_QUAT
+    obj_quat = np.asarray(object_quat_palm, dtype=float)
     obj_quat = obj_quat / np.linalg.norm(obj_quat)
     world_quat = np.zeros(4)
     mujoco.mju_mulQuat(world_quat, palm_quat, obj_quat)
@@ -151,72 +179,6 @@ def make_index(m: mujoco.MjModel) -> SceneIndex:
     )
 
 
-def grasp_directions(cfg: Config) -> np.ndarray:
-    """Unit vectors (4, 3), palm frame, from the object centre to each grasp point."""
-    az = np.asarray(cfg.grasp.azimuth_rad)
-    return np.stack([np.sin(az), np.zeros_like(az), np.cos(az)], -1)
-
-
-def solve_grasp(cfg: Config, kin: kinematics.HandKinematics) -> tuple[np.ndarray, np.ndarray]:
-    """Actuator coordinates touching the object (14,) and pressing `squeeze_m` into it (14,).
-
-    The paper assumes desired grasp points known for the initial grasp; they are the
-    configured directions on the configured sphere. Raises if a point is out of reach.
-    """
-    centre = np.asarray(cfg.grasp.object_pos_palm_m)
-    dirs = grasp_directions(cfg)
-    reach = cfg.object.radius_m + np.asarray(kin.tip_radius_m)
-    z0 = 0.5 * (np.asarray(kin.ctrl_lower) + np.asarray(kin.ctrl_upper))
-    solve = jax.jit(kinematics.solve_tip_positions)
-    # "touching" sits TOUCH_DEPTH_M inside the surface so every contact exists at reset
-    touch_t = centre + (reach - TOUCH_DEPTH_M)[:, None] * dirs
-    press_t = centre + (reach - cfg.grasp.squeeze_m)[:, None] * dirs
-    z_touch = solve(kin, jnp.asarray(touch_t), jnp.asarray(z0))
-    z_press = solve(kin, jnp.asarray(press_t), z_touch)
-    got = np.asarray(kinematics.tip_centres(kin, kinematics.joints_from_ctrl(kin, z_touch)))
-    err = np.linalg.norm(got - touch_t, axis=-1)
-    if np.any(err > cfg.grasp.ik_tolerance_m):
-        bad = FINGERS[int(np.argmax(err))]
-        raise ConfigError(
-            f"grasp: finger {bad} cannot reach its grasp point (miss {err.max() * 1e3:.2f} mm); "
-            "check object.radius_m, grasp.object_pos_palm_m and grasp.azimuth_rad"
-        )
-    return np.asarray(z_touch, np.float64), np.asarray(z_press, np.float64)
-
-
-def link_clearances(m: mujoco.MjModel, qpos: np.ndarray) -> dict[str, float]:
-    """Signed distance (m) from the object to every hand geom that can touch it, fingertips
-    excepted, at joint configuration `qpos` (negative: the link is inside the object)."""
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    mujoco.mj_kinematics(m, d)
-    obj = m.geom(OBJECT_GEOM).id
-    tips = {m.geom(f"{f}_tip").id for f in FINGERS}
-    out = {}
-    for g in range(m.ngeom):
-        touches = (m.geom_contype[g] & m.geom_conaffinity[obj]) or (m.geom_conaffinity[g] & m.geom_contype[obj])
-        if g == obj or g in tips or not touches or m.geom_bodyid[g] == 0:
-            continue
-        name = m.geom(g).name or f"{m.body(m.geom_bodyid[g]).name} (geom {g})"
-        out[name] = float(mujoco.mj_geomDistance(m, d, g, obj, 0.1, None))
-    return out
-
-
-def check_link_clearance(cfg: Config, m: mujoco.MjModel, qpos: np.ndarray) -> None:
-    """The controller senses fingertip contacts only: a link touching the object at the
-    initial grasp is an unsensed extra contact that holds and pushes the object."""
-    gaps = link_clearances(m, qpos)
-    if not gaps:
-        return
-    name, gap = min(gaps.items(), key=lambda kv: kv[1])
-    if gap < cfg.grasp.link_clearance_m:
-        raise ConfigError(
-            f"grasp: link {name} is {gap * 1e3:.2f} mm from the object at the initial grasp, "
-            f"grasp.link_clearance_m asks for {cfg.grasp.link_clearance_m * 1e3:.2f} mm; "
-            "move grasp.object_pos_palm_m or change object.radius_m / grasp.azimuth_rad"
-        )
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class Scene:
     """Everything compiled for one configuration (hashed by identity: safe as a jit/cache key)."""
@@ -228,6 +190,7 @@ class Scene:
     index: SceneIndex
     qpos0: np.ndarray  # (nq,) initial grasp (fingertips touching the object)
     ctrl0: np.ndarray  # (14,) initial servo targets (pressing in by squeeze_m)
+    grasp: grasp_synthesis.Grasp  # where the object and the contacts are at the start (set-up only)
 
 
 def _check_impl(impl: str) -> None:
@@ -241,19 +204,41 @@ def _check_impl(impl: str) -> None:
             ) from e
 
 
-def make_scene(cfg: Config, path: Path | None = None) -> Scene:
-    _check_impl(cfg.sim.impl)
+@functools.lru_cache(maxsize=256)
+def _grasp_cached(cfg: Config, path: Path | None) -> grasp_synthesis.Grasp:
     m = build_mj_model(cfg, path)
     index = make_index(m)
     kin = hand_model.from_mj_model(build_hand_model() if path is None else m)
-    z_touch, z_press = solve_grasp(cfg, kin)
+    return grasp_synthesis.synthesize(cfg, m, kin, index.hand_qpos, index.object_qpos, index.palm_pos,
+                                      index.palm_rot)
+
+
+def grasp_for(cfg: Config, path: Path | None = None) -> grasp_synthesis.Grasp:
+    """The initial grasp of cfg's object (grasp synthesis). It depends on the object, the
+    grasp settings, the model file and the grasp-matrix length scale alone, and is
+    deterministic: computed once per process for each (a frozen Config is its own key).
+    Raises grasp_synthesis.GraspError."""
+    key = Config(object=cfg.object, grasp=cfg.grasp,
+                 controller=dataclasses.replace(Config().controller, char_length_m=cfg.controller.char_length_m))
+    return _grasp_cached(key, None if path is None else Path(path))
+
+
+def make_scene(cfg: Config, path: Path | None = None) -> Scene:
+    """Compile the scene, synthesise (or check) the initial grasp, place the object there
+    and put the model on the device. Raises grasp_synthesis.GraspError (a ConfigError)
+    naming the constraint no grasp could meet."""
+    _check_impl(cfg.sim.impl)
+    grasp = grasp_for(cfg, path)
+    m = build_mj_model(cfg, path, grasp.object_pos_palm_m, grasp.object_quat_palm)
+    index = make_index(m)
+    kin = hand_model.from_mj_model(build_hand_model() if path is None else m)
     qpos0 = m.qpos0.copy()
-    qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(z_touch)))
-    check_link_clearance(cfg, m, qpos0)
+    qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(grasp.z_touch)))
     # this process's own device (several processes: the first device of all is process 0's)
     device = jax.local_devices()[0]
     model = None if cfg.sim.impl == "mujoco" else mjx.put_model(m, device=device, impl=cfg.sim.impl)
-    return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=z_press)
+    return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=grasp.z_press,
+                 grasp=grasp)
 
 
 def mj_reset(scene: Scene) -> mujoco.MjData:

@@ -12,8 +12,8 @@ import pandas as pd
 from scipy import stats
 
 SUCCESS = "meets_bounds"
-FLAGS = ("dropped", "diverged", SUCCESS)
-ID_COLUMNS = ("point", "episode", "seed")
+FLAGS = ("dropped", "diverged", "no_grasp", SUCCESS)
+ID_COLUMNS = ("point", "episode", "seed", "grasp_error")
 
 
 def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -40,10 +40,15 @@ def mean_interval(x, confidence: float = 0.95) -> tuple[float, float, float]:
 
 
 def summarize_group(df: pd.DataFrame, metric_cols: list[str]) -> dict:
-    held = ~(df["dropped"] | df["diverged"])
+    """A point without a grasp (`no_grasp`: grasp synthesis found none, nothing ran) counts
+    in n as a failure, neither held nor dropped."""
+    no_grasp = df["no_grasp"].fillna(False).astype(bool) if "no_grasp" in df else pd.Series(False, index=df.index)
+    dropped, diverged = df["dropped"].fillna(False).astype(bool), df["diverged"].fillna(False).astype(bool)
+    held = ~(dropped | diverged | no_grasp)
     n = len(df)
-    row = {"n": n, "dropped": int(df["dropped"].sum()), "diverged": int(df["diverged"].sum()), "held": int(held.sum())}
-    k = int((df[SUCCESS] & held).sum())
+    row = {"n": n, "dropped": int(dropped.sum()), "diverged": int(diverged.sum()), "no_grasp": int(no_grasp.sum()),
+           "held": int(held.sum())}
+    k = int((df[SUCCESS].fillna(False).astype(bool) & held).sum())
     lo, hi = wilson_interval(k, n)
     row.update({"success_rate": k / n, "success_ci_low": lo, "success_ci_high": hi})
     lo, hi = wilson_interval(row["dropped"], n)

@@ -19,8 +19,9 @@ from jax.experimental import multihost_utils
 from tqdm import tqdm
 
 from . import params as params_mod
-from . import runtime, stats, store
+from . import objects, runtime, scene, stats, store
 from .config import ConfigError
+from .grasp_synthesis import GraspError
 from .episode import metrics
 from .sweep_spec import (
     SweepSpec,
@@ -33,7 +34,8 @@ from .sweep_spec import (
 )
 
 
-def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs) -> tuple[dict, int, list[bool]]:
+def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs,
+                       no_grasp: dict) -> tuple[dict, int, list[bool]]:
     """Process 0 alone reads and prepares the store; every process gets the same plan
     (chunk size, which chunks are done). A refusal on process 0 stops every process."""
     leader, multi = jax.process_index() == 0, jax.process_count() > 1
@@ -43,7 +45,7 @@ def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs) -> t
             manifest = store.prepare_dir(out, resume, spec.as_dict())
             backend, n_dev = jax.default_backend(), jax.local_device_count() * jax.process_count()
             chunk_size = resolve_chunk_size(spec, manifest, backend, n_dev)
-            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size)
+            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp))
             done = [(out / "chunks" / c.name).is_file() for c in chunks]
         except ConfigError as e:
             error = e
@@ -67,6 +69,18 @@ def _gather_parts(tree, n: int, part: int):
     return jax.tree.map(lambda a: np.asarray(a).reshape(-1, *a.shape[2:])[:n], gathered)
 
 
+def grasp_errors(cfgs: list) -> dict[int, str]:
+    """Points whose object has no grasp (grasp synthesis' message), checked before anything
+    runs: such a point is counted (no_grasp), not allowed to stop the sweep."""
+    out = {}
+    for i, cfg in enumerate(cfgs):
+        try:
+            scene.grasp_for(cfg)
+        except GraspError as e:
+            out[i] = str(e)
+    return out
+
+
 def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
               after_chunk=None, programs: dict | None = None) -> Path:
     """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook.
@@ -82,8 +96,9 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     leader, n_proc, rank = jax.process_index() == 0, jax.process_count(), jax.process_index()
     pts = points(spec)
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
-    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs)
-    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size)
+    no_grasp = grasp_errors(cfgs)
+    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp)
+    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp))
     done = {c.name for c, d in zip(chunks, done_flags) if d}
     started = store.now()
     if leader:
@@ -92,6 +107,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, **store.provenance(),
             "processes": n_proc, "started": started, "chunks_total": len(chunks), "chunks_done": [],
             "chunk_size_resolved": chunk_size, "compile_groups": len(group_points),
+            "no_grasp": {str(i): msg for i, msg in no_grasp.items()},
         }
         manifest.setdefault("resumed", [])
         if resume:
@@ -99,6 +115,14 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         manifest["chunks_done"] = sorted(done)
         store.write_json(out / "manifest.json", manifest)
     axis_keys = list(pts[0].keys()) if pts else []
+    if leader:
+        for i, msg in no_grasp.items():  # counted as failures: one row per episode, nothing ran
+            df = pd.DataFrame({"point": i, "episode": np.arange(spec.episodes_per_point), "seed": spec.seed,
+                               "object_extent_m": objects.extent_m(cfgs[i].object), "dropped": False,
+                               "diverged": False, "no_grasp": True, "meets_bounds": False, "grasp_error": msg})
+            for k in axis_keys:
+                df[k] = [pts[i][k]] * len(df)
+            store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
     todo = [c for c in chunks if c.name not in done]
     total = sum(len(c.episodes) for c in chunks)
     bar = tqdm(total=total, initial=total - sum(len(c.episodes) for c in todo), unit="ep",
@@ -128,7 +152,9 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             continue
         m = metrics(acc, prog.cfg)
         point_ids = np.array([p for p, _ in pairs])
-        df = pd.DataFrame({"point": point_ids, "episode": [e for _, e in pairs], "seed": spec.seed})
+        df = pd.DataFrame({"point": point_ids, "episode": [e for _, e in pairs], "seed": spec.seed,
+                           "object_extent_m": [objects.extent_m(cfgs[p].object) for p, _ in pairs],
+                           "no_grasp": False})
         for k in axis_keys:
             df[k] = [pts[p][k] for p, _ in pairs]
         for k, v in m.items():
@@ -156,6 +182,6 @@ def finalize(out: Path, axis_keys: list[str]) -> None:
     if episodes.duplicated(["point", "episode"]).any():
         raise RuntimeError(f"{out}: duplicated episodes in the chunk files")
     store.write_atomic(out / "episodes.parquet", lambda p: episodes.to_parquet(p, index=False))
-    summary = stats.summarize(episodes, by=["point"], carry=axis_keys)
+    summary = stats.summarize(episodes, by=["point"], carry=[*axis_keys, "object_extent_m"])
     store.write_atomic(out / "summary.parquet", lambda p: summary.to_parquet(p, index=False))
     store.write_atomic(out / "summary.csv", lambda p: summary.to_csv(p, index=False))

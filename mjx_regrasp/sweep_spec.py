@@ -57,8 +57,18 @@ SEED_KEY = "episode.seed"  # set from the sweep file's `seed` for every point
 
 @dataclasses.dataclass(frozen=True)
 class GridAxis:
-    key: str
+    """One grid axis: a key and its values, or (zipped) several keys set together, each value
+    a list with one entry per key (`keys = ["object.shape", "object.half_extents_m"]`)."""
+
+    key: str | tuple[str, ...]
     values: tuple
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return self.key if isinstance(self.key, tuple) else (self.key,)
+
+    def assign(self, value) -> dict[str, Any]:
+        return dict(zip(self.key, value)) if isinstance(self.key, tuple) else {self.key: value}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +93,8 @@ class SweepSpec:
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
                 "seed": self.seed, "chunk_size": self.chunk_size,
-                "grid": [{"key": a.key, "values": list(a.values)} for a in self.grid],
+                "grid": [{"keys" if isinstance(a.key, tuple) else "key": list(a.key) if isinstance(a.key, tuple)
+                          else a.key, "values": list(a.values)} for a in self.grid],
                 "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]}}
 
 
@@ -135,14 +146,25 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         raise ConfigError("base.episode.seed: set the sweep's top-level `seed` instead (it seeds every episode)")
     grid = []
     for i, ax in enumerate(data.get("grid", [])):
-        if not isinstance(ax, dict) or set(ax) - {"key", "values"} or "key" not in ax:
-            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}}")
-        _check_key(ax["key"], f"grid[{i}]")
+        if not isinstance(ax, dict) or set(ax) - {"key", "keys", "values"} or len({"key", "keys"} & set(ax)) != 1:
+            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}} or {{keys = [...], values = [[...], ...]}}")
+        keys = ax.get("keys", [ax.get("key")])
+        if "keys" in ax and (not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys)):
+            raise ConfigError(f"grid[{i}]: keys must be a non-empty list of config keys")
+        for k in keys:
+            _check_key(k, f"grid[{i}]")
+            _check_not_seed(k, f"grid[{i}]")
         vals = ax.get("values")
         if not isinstance(vals, list) or not vals:
-            raise ConfigError(f"grid[{i}] ({ax['key']}): values must be a non-empty list")
-        grid.append(GridAxis(ax["key"], tuple(vals)))
-        _check_not_seed(ax["key"], f"grid[{i}]")
+            raise ConfigError(f"grid[{i}] ({', '.join(keys)}): values must be a non-empty list")
+        if "keys" in ax:
+            bad = [v for v in vals if not isinstance(v, list) or len(v) != len(keys)]
+            if bad:
+                raise ConfigError(f"grid[{i}] ({', '.join(keys)}): every value must be a list of {len(keys)} "
+                                  f"(one per key), got {bad[0]!r}")
+            grid.append(GridAxis(tuple(keys), tuple(tuple(v) for v in vals)))
+        else:
+            grid.append(GridAxis(keys[0], tuple(vals)))
     rnd = data.get("random", {})
     if not isinstance(rnd, dict):
         raise ConfigError("random: expected a table")
@@ -159,7 +181,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         _check_not_seed(ax["key"], f"random.axes[{i}]")
         raxes.append(RandomAxis(ax["key"], float(lo), float(hi), bool(ax.get("log", False))))
     samples = _int(rnd, "samples", 1, 1) if raxes else 0
-    keys = [a.key for a in grid] + [a.key for a in raxes]
+    keys = [k for a in grid for k in a.keys] + [a.key for a in raxes]
     if len(set(keys)) != len(keys):
         raise ConfigError(f"an axis key appears twice: {keys}")
     return SweepSpec(
@@ -185,7 +207,12 @@ def load_sweep(path: str | Path, overrides=()) -> SweepSpec:
 
 def points(spec: SweepSpec) -> list[dict[str, Any]]:
     """Parameter points: the grid's cartesian product, times `samples` random draws."""
-    grid = [dict(zip([a.key for a in spec.grid], combo)) for combo in itertools.product(*[a.values for a in spec.grid])]
+    grid = []
+    for combo in itertools.product(*[a.values for a in spec.grid]):
+        p = {}
+        for a, v in zip(spec.grid, combo):
+            p.update(a.assign(v))
+        grid.append(p)
     if not spec.random_axes:
         return grid
     rng = np.random.default_rng(spec.seed)
@@ -257,18 +284,29 @@ def resolve_chunk_size(spec: SweepSpec, manifest: dict, backend: str, n_devices:
     return AUTO_CHUNK.get(backend, AUTO_CHUNK["cpu"]) * n_devices
 
 
-def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None,
-                chunk_size: int | None = None) -> tuple[list[list[int]], list[Chunk]]:
-    """Deterministic chunking: points grouped by static signature, episodes in order.
-    `cfgs` (the points' configs) tell which points run on warp (model keys not batched);
-    `chunk_size` overrides the spec's (needed when it is "auto")."""
+def structure_key(cfg) -> tuple:
+    """What of the object changes the model's structure, not just its numbers: the shape
+    (the geom type, hence the collision functions), and for the egg mesh its vertices."""
+    o = cfg.object
+    return (o.shape, tuple(o.half_extents_m) if o.shape == "egg" else ())
+
+
+def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None, chunk_size: int | None = None,
+                skip=frozenset()) -> tuple[list[list[int]], list[Chunk]]:
+    """Deterministic chunking: points grouped by static signature and object structure,
+    episodes in order. `cfgs` (the points' configs) tell which points run on warp (model keys
+    not batched) and what each object's structure is; `chunk_size` overrides the spec's
+    (needed when it is "auto"); points in `skip` (no grasp: sweep.run_sweep) get no chunks."""
     size = chunk_size if chunk_size is not None else spec.chunk_size
     if not isinstance(size, int):
         raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(pts):
-        impl = cfgs[i].sim.impl if cfgs is not None else point_config(spec, p).sim.impl
-        groups.setdefault(static_signature(p, model_batched=impl in MODEL_BATCHED_IMPLS), []).append(i)
+        if i in skip:
+            continue
+        cfg = cfgs[i] if cfgs is not None else point_config(spec, p)
+        key = (static_signature(p, model_batched=cfg.sim.impl in MODEL_BATCHED_IMPLS), structure_key(cfg))
+        groups.setdefault(key, []).append(i)
     group_points = list(groups.values())
     chunks = []
     for g, idx in enumerate(group_points):

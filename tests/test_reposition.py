@@ -9,16 +9,17 @@ from mjx_regrasp.config import load_config
 
 
 def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
-    """gait.reposition (beyond the paper): the relaxed fingertip's path in RETURN, per cycle."""
+    """gait.reposition (beyond the paper): the relaxed fingertip's path in RETURN, per cycle,
+    shape-blind: remembered directions, distances and normals, and the touch flag."""
     cfg = load_config(overrides=["gait.reposition=true"])
     g, sch = cfg.gait, gait.schedule(cfg)
     vmax_m = g.reposition_speed_m_s * cfg.sim.control_dt_s
     obj, quat = jnp.array([0.01, -0.04, 0.12]), jnp.array([1.0, 0.0, 0.0, 0.0])  # object x = palm x
     mem = reposition.ReleaseMemory(direction=jnp.tile(jnp.array([0.0, 0.0, 1.0]), (4, 1)),
-                                   distance_m=jnp.full(4, 0.03))
+                                   distance_m=jnp.full(4, 0.03), approach=jnp.tile(jnp.array([0.0, 0.0, -1.0]), (4, 1)))
 
-    def step(ph, centres):
-        return reposition.step(g, sch, cfg.sim.control_dt_s, ph, centres, obj, quat, mem)
+    def step(ph, centres, touching=False):
+        return reposition.step(g, sch, cfg.sim.control_dt_s, ph, centres, obj, quat, mem, jnp.full(4, touching))
 
     th = g.rotation_step_rad
     lead_dir = jnp.array([0.0, np.sin(th), np.cos(th)])  # z turned by -step about x
@@ -36,7 +37,19 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
     on_lead = jnp.tile(obj + lead_dir * 0.03, (4, 1))
     up = step(phase(sch.ret // 2), on_lead)
     assert float(up[0] @ lead_dir) > 0.9 * vmax_m
-    # in the last cycle it comes down to just above the surface (the touch is the force loop's)
+    # flying across it keeps its distance from the centre (the object has turned: its surface
+    # there may be farther out than at release); a straight step along the arc's chord dips
+    # in by a few percent of its length at most
+    wide = obj + jnp.array([0.0, 0.0, 0.045])
+    dx_wide = step(phase(sch.ret // 2), jnp.tile(wide, (4, 1)))[0]
+    assert float(jnp.linalg.norm(dx_wide)) > 0.5 * vmax_m
+    assert float(dx_wide @ (wide - obj)) / 0.045 >= -0.05 * float(jnp.linalg.norm(dx_wide))
+    # approaching: in along the remembered normal (turned by the lead) at the approach speed,
+    # until the tactile sensor reports the touch, and at most return_approach_m past the hover point
+    late = phase(sch.ret - 1)
     high = on_lead + lead_dir * g.reposition_clearance_m
-    down = step(phase(sch.ret - 1), high)
-    assert float(down[0] @ lead_dir) < 0
+    v_in = reposition.RETURN_APPROACH_SPEED_M_S * cfg.sim.control_dt_s
+    np.testing.assert_allclose(step(late, high)[0], -lead_dir * v_in, atol=1e-9)
+    np.testing.assert_allclose(step(late, high, touching=True)[0], 0.0, atol=1e-12)
+    floor = obj + lead_dir * (0.03 + reposition.RETURN_HOVER_M - g.return_approach_m - 1e-4)
+    np.testing.assert_allclose(step(late, jnp.tile(floor, (4, 1)))[0], 0.0, atol=1e-12)
