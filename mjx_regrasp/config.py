@@ -334,8 +334,6 @@ class GaitConfig(_Section):
                                       "the turn from the release direction")
     reposition_clearance_m: float = _field(0.003, 0.0, 0.05, doc="lift-off height of the returning fingertip")
     reposition_speed_m_s: float = _field(0.04, 1e-4, 1.0, doc="speed limit of the returning fingertip")
-    return_approach_m: float = _field(0.006, 0.0, 0.05, doc="the returning tip comes in along the remembered "
-                                      "normal until it touches, at most this far past its hover point")
 
     def validate(self):
         if not self.order:

@@ -121,11 +121,11 @@ class Controller:
         dx_return = jnp.zeros((len(FINGERS), 3))
         returning = jnp.zeros(len(FINGERS), bool)
         if self.cfg.gait.reposition:
-            release = reposition.remember(release, fixed, hand.centres, obj_pos, est.normal)
+            release = reposition.remember(release, fixed, hand.centres, obj_pos)
             returning = (jnp.arange(len(FINGERS)) == ph.active) & (ph.phase == gait.RETURN)
             commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, local.z))
             dx_return = reposition.step(self.cfg.gait, self.schedule, self.cfg.sim.control_dt_s, ph, commanded,
-                                        obj_pos, obj_quat, release, obs.in_contact)
+                                        obj_pos, obj_quat, release, obs.in_contact, hand.centres)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning)
         carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,

@@ -14,15 +14,18 @@ straight out by `gait.reposition_clearance_m` in the first quarter (slowly: a pr
 that jumps out releases its force in a cycle or two, a kick to the three-finger grasp,
 measured 0.5 N and 0.0095 rad); across to the release direction (turned by the lead) at a
 radius that never shrinks while it flies (the object has turned: its surface along that
-direction may be farther out than at release); then, from RETURN_APPROACH_START of the
-phase, in along the contact normal remembered at release (turned alike) at
-RETURN_APPROACH_SPEED_M_S until the tactile sensor reports the touch, at most
-`gait.return_approach_m` past the hover point RETURN_HOVER_M above the release distance
-(bounded in time by the phase, in distance by that). The force loop takes the touch over
-in EXPLORE, so the servo targets do not wind up against the object. The path is closed on
-the commanded tip positions (FK of the servo targets), not the measured ones: integrating a
-lagging finger's error into the targets overshoots and the tip lands hard (measured: 0.9 N,
-not 0.1 N).
+direction may be farther out than at release); down in the last quarter towards
+RETURN_HOVER_M above the release distance, stopping where the tactile sensor reports a
+touch first (the command is then drawn back to the measured tip, so the servo targets do
+not wind up against the object). The force loop makes the touch in EXPLORE. The path is
+closed on the commanded tip positions (FK of the servo targets), not the measured ones:
+integrating a lagging finger's error into the targets overshoots and the tip lands hard
+(measured: 0.9 N, not 0.1 N).
+
+Tried and measured worse (2026-12-15, 8 episodes of 3 gait cycles, 5 cm sphere): coming in
+along the remembered contact normal (or towards the centre) at 10-20 mm/s until the touch,
+up to 6 mm past the hover point: 0/8 held, against 8/8 with the hover point (the tip lands
+while EXPLORE starts, and the thumb's visit drops the object).
 """
 
 from __future__ import annotations
@@ -38,9 +41,7 @@ from .spatial import clip_norm, quat_from_rotvec, quat_to_mat, unit
 
 RETURN_HOVER_M = 1e-3  # the returning tip stops this far above its release distance
 RETURN_LIFT_SPEED_M_S = 0.005  # speed limit while the returning tip lifts off
-RETURN_LIFT_FRACTION = 0.25  # of RETURN: lifting off
-RETURN_APPROACH_START = 0.6  # of RETURN: from here in along the remembered normal until the touch
-RETURN_APPROACH_SPEED_M_S = 0.02
+RETURN_LIFT_FRACTION = 0.25  # of RETURN: lifting off, and (mirrored) coming down
 RETURN_GAIN = 0.3  # fraction of the remaining way commanded per cycle (then speed-limited)
 
 
@@ -49,46 +50,43 @@ class ReleaseMemory(NamedTuple):
 
     direction: jax.Array  # (4, 3) unit, tracked object centre -> fingertip centre, palm frame
     distance_m: jax.Array  # (4,)
-    approach: jax.Array  # (4, 3) unit, the measured contact normal (tip centre -> contact), palm frame
 
 
 def init() -> ReleaseMemory:
-    n = len(FINGERS)
-    return ReleaseMemory(direction=jnp.zeros((n, 3)), distance_m=jnp.zeros(n), approach=jnp.zeros((n, 3)))
+    return ReleaseMemory(direction=jnp.zeros((len(FINGERS), 3)), distance_m=jnp.zeros(len(FINGERS)))
 
 
-def remember(mem: ReleaseMemory, fixed: jax.Array, centres: jax.Array, obj_pos: jax.Array,
-             normals: jax.Array) -> ReleaseMemory:
-    """While the fixture holds the object, keep the latest fingertip directions and the
-    contact normals the tactile sensors measure (`normals`: tip centre -> contact)."""
+def remember(mem: ReleaseMemory, fixed: jax.Array, centres: jax.Array, obj_pos: jax.Array) -> ReleaseMemory:
+    """While the fixture holds the object, keep the latest fingertip directions."""
     rel = centres - obj_pos
     return ReleaseMemory(direction=jnp.where(fixed, unit(rel), mem.direction),
-                         distance_m=jnp.where(fixed, jnp.linalg.norm(rel, axis=-1), mem.distance_m),
-                         approach=jnp.where(fixed, unit(normals), mem.approach))
+                         distance_m=jnp.where(fixed, jnp.linalg.norm(rel, axis=-1), mem.distance_m))
 
 
 def step(g: GaitConfig, sched: gait.Schedule, control_dt_s: float, ph: gait.GaitPhase, centres: jax.Array,
-         obj_pos: jax.Array, obj_quat: jax.Array, mem: ReleaseMemory, touching: jax.Array) -> jax.Array:
+         obj_pos: jax.Array, obj_quat: jax.Array, mem: ReleaseMemory, touching: jax.Array,
+         measured: jax.Array) -> jax.Array:
     """This cycle's Cartesian step (4, 3), m, for every finger as if it were returning
-    (`centres`: the commanded tip centres; `touching`: the tactile contact flags); the
-    caller applies it to the active finger."""
+    (`centres`: the commanded tip centres, `measured`: the measured ones, both FK;
+    `touching`: the tactile contact flags); the caller applies it to the active finger."""
     s = (ph.tau + 1.0) / sched.ret
     axis = quat_to_mat(obj_quat)[:, 0]
     lead = quat_to_mat(quat_from_rotvec(-g.return_lead_steps * sched.step_rad * axis))
     rel = centres - obj_pos
     radius = jnp.linalg.norm(rel, axis=-1)
     lifting = s < RETURN_LIFT_FRACTION
-    approaching = s >= RETURN_APPROACH_START
+    descending = s >= 1.0 - RETURN_LIFT_FRACTION
+    lift = g.reposition_clearance_m * gait.smooth(jnp.minimum(s, 1.0 - s) / RETURN_LIFT_FRACTION)
     hover = mem.distance_m + RETURN_HOVER_M
-    lift = g.reposition_clearance_m * gait.smooth(s / RETURN_LIFT_FRACTION)
     # out along the current direction while lifting (a sideways step would drag the tip over
-    # the surface), then across at a radius that does not shrink
-    fly_dir = jnp.where(lifting, unit(rel), mem.direction @ lead.T)
-    fly_radius = jnp.where(lifting, hover + lift, jnp.maximum(radius, hover + g.reposition_clearance_m))
-    fly = clip_norm(RETURN_GAIN * (obj_pos + fly_dir * fly_radius[:, None] - centres),
-                    jnp.where(lifting, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * control_dt_s)
-    # in along the remembered normal until the touch, at most return_approach_m past the hover point
-    room = radius - (hover - g.return_approach_m)
-    go_in = ~touching & (room > 0)
-    approach = (mem.approach @ lead.T) * (jnp.where(go_in, RETURN_APPROACH_SPEED_M_S * control_dt_s, 0.0))[:, None]
-    return jnp.where(approaching, approach, fly)
+    # the surface); across at a radius that does not shrink (the object has turned: its
+    # surface there may be farther out than at release); down to the hover point
+    direction = jnp.where(lifting, unit(rel), mem.direction @ lead.T)
+    across = jnp.maximum(radius, hover + lift)
+    target_radius = jnp.where(lifting | descending, hover + lift, across)
+    target = obj_pos + direction * target_radius[:, None]
+    vmax = jnp.where(lifting, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * control_dt_s
+    dx = clip_norm(RETURN_GAIN * (target - centres), vmax)
+    # a touch on the way down ends the descent there: the command comes back to where the tip
+    # is (the servo lags its target; left ahead, it would press the tip in)
+    return jnp.where((descending & touching)[:, None], RETURN_GAIN * (measured - centres), dx)

@@ -16,10 +16,12 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
     vmax_m = g.reposition_speed_m_s * cfg.sim.control_dt_s
     obj, quat = jnp.array([0.01, -0.04, 0.12]), jnp.array([1.0, 0.0, 0.0, 0.0])  # object x = palm x
     mem = reposition.ReleaseMemory(direction=jnp.tile(jnp.array([0.0, 0.0, 1.0]), (4, 1)),
-                                   distance_m=jnp.full(4, 0.03), approach=jnp.tile(jnp.array([0.0, 0.0, -1.0]), (4, 1)))
+                                   distance_m=jnp.full(4, 0.03))
 
-    def step(ph, centres, touching=False):
-        return reposition.step(g, sch, cfg.sim.control_dt_s, ph, centres, obj, quat, mem, jnp.full(4, touching))
+    def step(ph, centres, touching=False, measured=None):
+        measured = centres if measured is None else measured
+        return reposition.step(g, sch, cfg.sim.control_dt_s, ph, centres, obj, quat, mem, jnp.full(4, touching),
+                               measured)
 
     th = g.rotation_step_rad
     lead_dir = jnp.array([0.0, np.sin(th), np.cos(th)])  # z turned by -step about x
@@ -44,12 +46,15 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
     dx_wide = step(phase(sch.ret // 2), jnp.tile(wide, (4, 1)))[0]
     assert float(jnp.linalg.norm(dx_wide)) > 0.5 * vmax_m
     assert float(dx_wide @ (wide - obj)) / 0.045 >= -0.05 * float(jnp.linalg.norm(dx_wide))
-    # approaching: in along the remembered normal (turned by the lead) at the approach speed,
-    # until the tactile sensor reports the touch, and at most return_approach_m past the hover point
+    # in the last cycle it comes down to just above the surface (the touch is the force loop's)
     late = phase(sch.ret - 1)
     high = on_lead + lead_dir * g.reposition_clearance_m
-    v_in = reposition.RETURN_APPROACH_SPEED_M_S * cfg.sim.control_dt_s
-    np.testing.assert_allclose(step(late, high)[0], -lead_dir * v_in, atol=1e-9)
+    assert float(step(late, high)[0] @ lead_dir) < 0
+    # a touch on the way down ends the descent: with the command ahead of the lagging tip,
+    # the command comes back to the tip; with none, it stays
     np.testing.assert_allclose(step(late, high, touching=True)[0], 0.0, atol=1e-12)
-    floor = obj + lead_dir * (0.03 + reposition.RETURN_HOVER_M - g.return_approach_m - 1e-4)
-    np.testing.assert_allclose(step(late, jnp.tile(floor, (4, 1)))[0], 0.0, atol=1e-12)
+    behind = high + lead_dir * 1e-3
+    np.testing.assert_allclose(step(late, high, touching=True, measured=behind)[0],
+                               reposition.RETURN_GAIN * lead_dir * 1e-3, atol=1e-9)
+    # ...but a touch flag while lifting off (the tip starts in contact) does not hold it down
+    assert float(step(phase(0), on_lead, touching=True)[0] @ lead_dir) > 0
