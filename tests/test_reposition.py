@@ -55,6 +55,6 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
     np.testing.assert_allclose(step(late, high, touching=True)[0], 0.0, atol=1e-12)
     behind = high + lead_dir * 1e-3
     np.testing.assert_allclose(step(late, high, touching=True, measured=behind)[0],
-                               reposition.RETURN_GAIN * lead_dir * 1e-3, atol=1e-9)
+                               reposition.RETURN_GAIN * lead_dir * 1e-3, rtol=1e-4, atol=1e-9)  # float32
     # ...but a touch flag while lifting off (the tip starts in contact) does not hold it down
     assert float(step(phase(0), on_lead, touching=True)[0] @ lead_dir) > 0
