@@ -1,4 +1,4 @@
-"""mjx-regrasp: hold | episode | reproduce | sweep | plot | render (`mjx-regrasp CMD -h`).
+"""mjx-regrasp: hold | episode | reproduce | sweep | plot | render | replay | bench (`mjx-regrasp CMD -h`).
 
 Every command takes `--set section.key=value` overrides of the config (the sweep command:
 of its base config; the sweep file's own keys, e.g. episodes_per_point, keep their names).
@@ -19,7 +19,7 @@ import pandas as pd
 
 from . import bench, experiments, figures, rollout, scene
 from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
-from .render import render_scene
+from .render import render_scene, replay
 from .runtime import enable_compilation_cache, init_distributed
 from .scene import ModelError
 from .store import fresh_dir, publish, write_json
@@ -168,6 +168,12 @@ def _render(args) -> int:
     return 0
 
 
+def _replay(args) -> int:
+    path, n = replay(Path(args.dir), args.episode, Path(args.out), width=args.width, height=args.height)
+    print(f"wrote {path} ({n} frames)")
+    return 0
+
+
 def _bench(args) -> int:
     cfg = load_config(args.config, args.set)
     enable_compilation_cache()
@@ -233,6 +239,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--width", type=int, default=960)
     rp.add_argument("--height", type=int, default=720)
     rp.set_defaults(func=_render)
+    vp = sub.add_parser("replay", help="render one logged episode to an mp4 (or GIF), headless")
+    vp.add_argument("dir", help="a folder of `mjx-regrasp episode ... --set episode.log_qpos=true`")
+    vp.add_argument("--episode", type=int, default=0)
+    vp.add_argument("--out", required=True, help="FILE.mp4 (needs the [video] extra) or FILE.gif")
+    vp.add_argument("--width", type=int, default=640)
+    vp.add_argument("--height", type=int, default=480)
+    vp.set_defaults(func=_replay)
     return p
 
 

@@ -348,6 +348,8 @@ class EpisodeConfig(_Section):
     batch: int = _field(8, 1, 10_000_000)
     seed: int = _field(0, 0, 2**31 - 1)
     log_every: int = _field(5, 1, 10_000, doc="log decimation, control cycles")
+    log_qpos: bool = _field(False, doc="keep the physics state (qpos) in the log, for `mjx-regrasp replay`; "
+                            "off: sweeps stay lean")
     drop_distance_m: float = _field(0.02, 1e-4, 1.0, doc="object this far from its target: dropped")
     position_bound_m: float = _field(0.001, 0.0, 1.0, doc="the paper's bound: 0.1 cm")
     orientation_bound_rad: float = _field(0.01, 0.0, 1.0, doc="the paper's bound: 0.01 rad")

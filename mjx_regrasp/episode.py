@@ -120,6 +120,8 @@ class LogRow(NamedTuple):
     stability_branch: jax.Array  # the objective followed phi_s
     odom_scale: jax.Array  # (3,) the estimator's creep factors k, per palm axis
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle, palm frame
+    target_quat: jax.Array  # (4,) true target orientation (true release pose turned as commanded), palm frame
+    qpos: jax.Array  # (nq,) the physics state with episode.log_qpos, else (0,)
 
 
 class _Truth(NamedTuple):
@@ -134,6 +136,7 @@ class _Truth(NamedTuple):
     ori_err: jax.Array
     rotation_step: jax.Array  # rotation about the object's own x axis since the last cycle
     target_pos: jax.Array
+    target_quat: jax.Array
     est_pos_err: jax.Array
     est_rot_err: jax.Array
 
@@ -197,7 +200,7 @@ class Episode:
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
         truth = self._truth(s, d, dec.info)  # once per cycle, shared by scoring and logging
         acc = self._score(s, d, dec.info, truth)
-        row = self._log_row(s, dec.obs, dec.info, truth)
+        row = self._log_row(s, dec.obs, dec.info, truth, d)
         return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, acc=acc, t=s.t + 1), row
 
     def step(self, s: EpisodeState, params: Params, model=None) -> tuple[EpisodeState, LogRow]:
@@ -219,7 +222,7 @@ class Episode:
             pos=pos, quat=quat, found=found, force=force, contact=cpos,
             pos_err=jnp.linalg.norm(pos - ref_pos),
             ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
-            rotation_step=rotation_about_x(quat_seen, quat), target_pos=ref_pos,
+            rotation_step=rotation_about_x(quat_seen, quat), target_pos=ref_pos, target_quat=target_quat,
             est_pos_err=est_pos_err, est_rot_err=est_rot_err,
         )
 
@@ -263,7 +266,7 @@ class Episode:
             est_count=a.est_count + manip.astype(jnp.int32),
         )
 
-    def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: _Truth) -> LogRow:
+    def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: _Truth, d) -> LogRow:
         contact_obj = (tr.contact - tr.pos) @ quat_to_mat(tr.quat)  # object frame: R^T (p - o)
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
@@ -273,7 +276,8 @@ class Episode:
             sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=tr.found,
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err, estimate_pos_error_m=tr.est_pos_err,
             estimate_rot_error_rad=tr.est_rot_err, stability_branch=info.stability_branch,
-            odom_scale=info.odom_scale, odom_rotvec_rad=info.odom_rotvec_rad,
+            odom_scale=info.odom_scale, odom_rotvec_rad=info.odom_rotvec_rad, target_quat=tr.target_quat,
+            qpos=d.qpos if self.cfg.episode.log_qpos else jnp.zeros(0, d.qpos.dtype),
         )
 
     def run(self, d0, episode, params: Params, model=None, ctrl0: jax.Array | None = None):

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import figures, runtime, stats, store
+from . import figures, render, runtime, stats, store
 from . import params as params_mod
 from .config import Config, config_from_dict, to_dict
 from .episode import metrics
@@ -100,6 +100,8 @@ def run_episodes(cfg: Config, out: Path) -> dict:
     m, log, wall = run_batch(cfg)
     doc = metrics_document(cfg, m, wall)
     store.write_json(out / "metrics.json", doc)
+    if cfg.episode.log_qpos:  # for `mjx-regrasp replay`
+        render.save_log(out / render.LOG_FILE, log)
     figures.fig5(log, cfg, out / "trace_fig5_style.png", m)
     figures.fig7(log, cfg, out / "trace_fig7_style.png")
     return doc

@@ -26,5 +26,5 @@ find_python() {
 }
 py=$(find_python) || { echo "setup: needs Python >= 3.12 (set PYTHON=...)" >&2; exit 1; }
 [ -x .venv/bin/python ] || "$py" -m venv .venv
-.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,warp]"
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,warp,video]"
 echo "setup: installed into .venv ($(.venv/bin/python --version)); activate it with: . .venv/bin/activate"

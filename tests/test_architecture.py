@@ -19,12 +19,13 @@ LAYER = {
     "force_planner": 3, "exploration": 3, "reposition": 3, "estimation": 3,
     "local_controller": 4,
     "controller": 5,
-    # the simulator side
-    "hand_model": 6, "scene": 7, "models": 8, "sensors": 8, "render": 8,
-    "episode": 9, "rollout": 10, "mujoco_driver": 10,
+    # the simulator side (the experimenter's: the object and the initial grasp are here)
+    "hand_model": 6, "objects": 6, "grasp_synthesis": 7, "scene": 8,
+    "models": 9, "sensors": 9, "render": 9,
+    "episode": 10, "rollout": 11, "mujoco_driver": 11,
     # drivers
-    "store": 10, "stats": 10, "sweep_spec": 10, "runtime": 11, "figures": 11,
-    "experiments": 12, "sweep": 12, "bench": 12, "cli": 13,
+    "store": 11, "stats": 11, "sweep_spec": 11, "runtime": 12, "figures": 12,
+    "experiments": 13, "sweep": 13, "bench": 13, "cli": 14,
 }
 CONTROLLER_SIDE = [m for m, layer in LAYER.items() if layer <= LAYER["controller"]]
 OPTIONAL_IMPORTS = {("scene", "warp")}  # sim.impl='warp' checks that warp-lang is installed
@@ -77,3 +78,17 @@ def test_public_api_is_re_exported():
 
     for name in mjx_regrasp.__all__:
         assert getattr(mjx_regrasp, name) is not None
+
+
+@pytest.mark.parametrize("name", sorted(m for m in CONTROLLER_SIDE if m != "config"))
+def test_the_controller_reads_nothing_of_the_object(name):
+    """Issue 13: the controller learns the object by touch and vision alone. No controller-side
+    module reads the object's or the grasp's config sections (shape, size, placement, contact
+    directions), whatever the object; objects.py and grasp_synthesis.py sit on the simulator
+    side (layers above), so no import can bring them in either."""
+    tree = ast.parse((PACKAGE / f"{name}.py").read_text())
+    reads = sorted({ast.unparse(node) for node in ast.walk(tree)
+                    if isinstance(node, ast.Attribute) and node.attr in ("object", "grasp")
+                    and isinstance(node.value, (ast.Name, ast.Attribute))})
+    assert not reads, f"{name} reads {reads}"
+    assert LAYER["objects"] > LAYER["controller"] and LAYER["grasp_synthesis"] > LAYER["controller"]

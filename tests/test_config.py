@@ -7,7 +7,9 @@ from mjx_regrasp.config import Config, ConfigError, config_from_dict, load_confi
 
 def test_defaults_are_the_papers():
     cfg = load_config()
-    assert cfg.object.radius_m == pytest.approx(0.025)  # 5 cm sphere
+    assert cfg.object.shape == "sphere" and cfg.object.radius_m == pytest.approx(0.025)  # 5 cm sphere
+    assert cfg.object.half_extents_m == (0.025, 0.025, 0.025)
+    assert cfg.grasp.object_pos_palm_m == () and cfg.grasp.azimuth_rad == ()  # synthesised
     assert cfg.noise.contact_pos_std_m == pytest.approx(0.003)  # 0.3 cm
     assert cfg.noise.force_std_n == pytest.approx(0.1)
     assert cfg.noise.object_pos_std_m == 0.0
@@ -16,7 +18,7 @@ def test_defaults_are_the_papers():
 
 def test_toml_file_and_dotted_overrides(tmp_path):
     f = tmp_path / "c.toml"
-    f.write_text('[object]\nradius_m = 0.03\n[sim]\nimpl = "warp"\n')
+    f.write_text('[object]\nhalf_extents_m = [0.03, 0.03, 0.03]\n[sim]\nimpl = "warp"\n')
     cfg = load_config(f, ["object.mass_kg=0.1", "noise.force_std_n=0.2", "sim.impl=jax"])
     assert cfg.object.radius_m == pytest.approx(0.03)
     assert cfg.object.mass_kg == pytest.approx(0.1)
@@ -38,22 +40,28 @@ def test_ints_are_accepted_for_floats():
 @pytest.mark.parametrize(
     "override, fragment",
     [
-        ("object.radius_mm=0.02", "unknown key object.radius_mm"),
-        ("objekt.radius_m=0.02", "unknown key objekt"),
-        ("object.radius_m=0.5", "object.radius_m: expected <= 0.04"),
-        ("object.radius_m='big'", "object.radius_m: expected a number"),
+        ("object.radius_m=0.02", "unknown key object.radius_m"),
+        ("objekt.shape='egg'", "unknown key objekt"),
+        ("object.half_extents_m=[0.5, 0.02, 0.02]", "object.half_extents_m[0]: expected <= 0.05"),
+        ("object.half_extents_m=['big', 0.02, 0.02]", "object.half_extents_m[0]: expected a number"),
+        ("object.half_extents_m=[0.02, 0.02]", "object.half_extents_m: expected a list of 3 values"),
+        ("object.shape='cube'", "object.shape: expected one of ['sphere', 'ellipsoid'"),
+        ("object.shape='capsule'\nobject.half_extents_m=[0.02, 0.02, 0.01]", "half length (third, 0.01)"),
+        ("grasp.object_pos_palm_m=[0.01, 0.02]", "grasp.object_pos_palm_m: expected [] or 3 values"),
+        ("grasp.object_quat_palm=[0, 0, 0, 0]", "grasp.object_quat_palm: expected [] or a non-zero quaternion"),
+        ("gait.order=[]", "gait.order: expected at least one finger"),
         ("noise.force_std_n=-0.1", "noise.force_std_n: expected >= 0.0"),
         ("noise.contact_pos_std_m=nan", "noise.contact_pos_std_m: expected a finite number"),
         ("sim.impl='cuda'", "sim.impl: expected one of ['jax', 'warp', 'mujoco']"),
         ("sim.substeps=2.5", "sim.substeps: expected an integer"),
         ("hold.batch=0", "hold.batch: expected >= 1"),
-        ("grasp.azimuth_rad=[1.0, 2.0]", "grasp.azimuth_rad: expected a list of 4 values"),
+        ("grasp.azimuth_rad=[1.0, 2.0]", "grasp.azimuth_rad: expected [] or 4 values"),
         ("object=3", "object: expected a table"),
     ],
 )
 def test_bad_values_name_the_key(override, fragment):
     with pytest.raises(ConfigError) as e:
-        load_config(overrides=[override])
+        load_config(overrides=override.split("\n"))
     assert fragment in str(e.value)
 
 
@@ -78,7 +86,7 @@ def test_override_syntax():
 def test_configs_are_frozen():
     cfg = Config()
     with pytest.raises(AttributeError):
-        cfg.object.radius_m = 1.0  # type: ignore[misc]
+        cfg.object.shape = "egg"  # type: ignore[misc]
     assert math.isclose(cfg.sim.control_dt_s, 0.01)
 
 
@@ -89,6 +97,6 @@ def test_traced_fields_are_marked_in_the_config():
     keys = set(traced_keys())
     assert {"controller.kp_pos", "noise.force_std_n", "explore.eta", "explore.objective"} <= keys
     for static in ("explore.max_cycles", "explore.estimator", "explore.filter", "gait.cycles", "sim.impl",
-                   "object.radius_m", "episode.seed"):
+                   "object.half_extents_m", "object.shape", "episode.seed"):
         assert not is_traced(static), static
     assert all(is_traced(k) for k in keys) and not is_traced("nosuch.key")
