@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from . import gait  # noqa: E402
+from . import gait, objects  # noqa: E402
 from .config import FINGERS, Config  # noqa: E402
 from .store import read_manifest  # noqa: E402
 
@@ -130,8 +130,9 @@ def fig7(log, cfg: Config, path: Path):
         p = log["contact_obj_m"][0, on, i] * 1e3
         ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=3, c=colors[f], label=FINGER_LABEL[f])
     u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
-    r = cfg.object.radius_m * 1e3
-    ax.plot_wireframe(r * np.cos(u) * np.sin(v), r * np.sin(u) * np.sin(v), r * np.cos(v), color="0.8", lw=0.4)
+    dirs = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], -1)
+    surf = objects.surface(cfg.object, dirs.reshape(-1, 3))[0].reshape(dirs.shape) * 1e3  # the object's own shape
+    ax.plot_wireframe(surf[..., 0], surf[..., 1], surf[..., 2], color="0.8", lw=0.4)
     ax.set_title("contact points, object frame [mm]")
     ax.legend(fontsize=7, loc="upper left")
     t = _time_s(log, cfg)

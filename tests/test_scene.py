@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_regrasp import kinematics
+from mjx_regrasp import grasp_synthesis, kinematics
 from mjx_regrasp import scene as scene_mod
 from mjx_regrasp.config import FINGERS, ConfigError, load_config
 
@@ -49,7 +49,8 @@ def test_collision_is_primitives_only_and_hand_touches_only_the_object(scene):
 
 
 def test_object_parameters_come_from_config():
-    cfg = load_config(overrides=["object.radius_m=0.03", "object.mass_kg=0.08", "object.friction=0.7"])
+    cfg = load_config(overrides=["object.half_extents_m=[0.03, 0.03, 0.03]", "object.mass_kg=0.08",
+                                 "object.friction=0.7"])
     m = scene_mod.build_mj_model(cfg)
     g = m.geom(scene_mod.OBJECT_GEOM)
     assert g.size[0] == pytest.approx(0.03)
@@ -98,13 +99,14 @@ def test_invalid_model_file_is_a_clear_error(tmp_path, cfg):
 
 def test_unreachable_grasp_is_a_config_error():
     cfg = load_config(overrides=["grasp.object_pos_palm_m=[0.0, -0.15, 0.2]"])
-    with pytest.raises(ConfigError, match="cannot reach its grasp point"):
+    with pytest.raises(ConfigError, match=r"lets every fingertip reach its point: at best finger \w+ misses by"):
         scene_mod.make_scene(cfg)
 
 
 def test_initial_grasp_touches_the_object_with_the_fingertips_only(scene, cfg):
     """Only the fingertips sense contact: every other link must clear the sphere."""
-    gaps = scene_mod.link_clearances(scene.mj_model, scene.qpos0)
+    m = scene.mj_model
+    gaps = grasp_synthesis.link_clearances(m, scene.qpos0, m.geom("object").id, {m.geom(f"{f}_tip").id for f in FINGERS})
     assert len(gaps) >= 8  # proximal and middle links of four fingers, and the palm
     assert min(gaps.values()) >= cfg.grasp.link_clearance_m
     d = scene_mod.mj_reset(scene)

@@ -124,12 +124,13 @@ def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_pat
     kp_pos = 0.8 point (same config, other code path) to the chunk tolerances; another radius
     or eta changes the episodes (identical inputs in one vmap would give identical lanes)."""
     ref, _ = reference_run
-    grid = [{"key": "object.radius_m", "values": [0.025, 0.026]}, {"key": "explore.eta", "values": [5e-5, 1e-3]}]
+    grid = [{"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
+            {"key": "explore.eta", "values": [5e-5, 1e-3]}]
     out = tmp_path / "store"
     sweep.run_sweep(_spec(grid=grid, chunk_size=12), out, progress=False)
     assert json.loads((out / "manifest.json").read_text())["compile_groups"] == 1
     got = pd.read_parquet(out / "episodes.parquet")
-    default = got[got["point"] == 0].drop(columns=["object.radius_m", "explore.eta"]).reset_index(drop=True)
+    default = got[got["point"] == 0].drop(columns=["object.half_extents_m", "explore.eta"]).reset_index(drop=True)
     plain = ref[ref["controller.kp_pos"] == 0.8].drop(columns=["controller.kp_pos"]).reset_index(drop=True)
     _assert_equivalent(default, plain.assign(point=0))
     lane = lambda p, c: got.loc[got["point"] == p, c].to_numpy()  # noqa: E731
