@@ -93,8 +93,8 @@ class SweepSpec:
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
                 "seed": self.seed, "chunk_size": self.chunk_size,
-                "grid": [{"keys" if isinstance(a.key, tuple) else "key": list(a.key) if isinstance(a.key, tuple)
-                          else a.key, "values": list(a.values)} for a in self.grid],
+                "grid": [{"keys": list(a.key), "values": [list(v) for v in a.values]} if isinstance(a.key, tuple)
+                         else {"key": a.key, "values": list(a.values)} for a in self.grid],
                 "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]}}
 
 

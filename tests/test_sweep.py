@@ -15,7 +15,9 @@ import tomli_w
 from presets import TINY_BASE, tiny_spec
 
 from mjx_regrasp import sweep
-from mjx_regrasp.config import ConfigError
+from mjx_regrasp.config import ConfigError, merge_overrides
+from mjx_regrasp.figures import plot_sweep
+from mjx_regrasp.sweep_spec import parse_sweep
 
 # Different vmap batch sizes reorder float32 sums in the contact solve and the dynamics
 # amplifies that (measured: 2.5e-3 rad in the achieved rotation, i.e. 3 % of one 5 deg step, and
@@ -196,3 +198,26 @@ def test_every_backend_gives_the_same_episodes(tmp_path, reference_run, impl, re
     out = tmp_path / "store"
     sweep.run_sweep(spec, out, progress=False)
     _assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
+
+
+def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_counted(tmp_path):
+    """Issue 13: one closed-loop episode per shape (C MuJoCo physics, the paper's noise) holds
+    the object through a finger visit; a zipped axis sets shape and size together; the 7 cm
+    sphere, which has no grasp, is a counted point (no_grasp), not a crash."""
+    shapes = [["sphere", [0.02, 0.02, 0.02]], ["ellipsoid", [0.016, 0.02, 0.017]],
+              ["capsule", [0.0175, 0.0175, 0.025]], ["cylinder", [0.016, 0.016, 0.02]],
+              ["egg", [0.0228, 0.0228, 0.03]], ["sphere", [0.035, 0.035, 0.035]]]
+    base = merge_overrides(TINY_BASE, ["sim.impl='mujoco'"])
+    spec = parse_sweep({"name": "shapes", "base": base, "episodes_per_point": 1, "seed": 0, "chunk_size": 1,
+                        "grid": [{"keys": ["object.shape", "object.half_extents_m"], "values": shapes}]})
+    out = sweep.run_sweep(spec, tmp_path / "s", progress=False)
+    s = pd.read_csv(out / "summary.csv")
+    assert list(s["object.shape"]) == [sh for sh, _ in shapes]
+    np.testing.assert_allclose(s["object_extent_m"], [0.04, 0.04, 0.05, 0.04, 0.06, 0.07])
+    held, no_grasp = s.iloc[:5], s.iloc[5]
+    assert (held["held"] == 1).all() and (held["dropped"] == 0).all(), held[["object.shape", "held"]]
+    assert (no_grasp["n"], no_grasp["no_grasp"], no_grasp["held"], no_grasp["success_rate"]) == (1, 1, 0, 0.0)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "link" in manifest["no_grasp"]["5"] and "mf_middle" in manifest["no_grasp"]["5"]
+    assert manifest["compile_groups"] == 5  # one per shape: the geom type is compiled in
+    assert any(p.name == "shapes.png" for p in plot_sweep(out))

@@ -52,6 +52,12 @@ def test_auto_chunk_size_follows_the_device_and_a_resumed_store_keeps_its_plan()
     ({"episodes": 3}, "unknown sweep key episodes"),
     ({"random": {"samples": 2, "axes": [{"key": "noise.force_std_n", "low": 0.3, "high": 0.1}]}}, "low < high"),
     ({"base": {"noise": {"force_std_n": -1.0}}}, "noise.force_std_n: expected >= 0.0"),
+    ({"grid": [{"keys": ["object.shape", "object.half_extents_m"], "values": [["egg"]]}]},
+     r"every value must be a list of 2 \(one per key\)"),
+    ({"grid": [{"keys": [], "values": [[1]]}]}, "keys must be a non-empty list"),
+    ({"grid": [{"key": "object.shape", "keys": ["object.shape"], "values": ["egg"]}]}, "expected"),
+    ({"grid": [{"keys": ["object.shape"], "values": [["egg"]]}, {"key": "object.shape", "values": ["egg"]}]},
+     "an axis key appears twice"),
 ])
 def test_bad_sweep_files_name_the_key(data, fragment):
     with pytest.raises(ConfigError, match=fragment):
@@ -101,3 +107,21 @@ def test_one_override_syntax_config_keys_mean_the_base(tmp_path):
         sweep_spec.load_sweep(f, ["sim.implementation=warp"])
     with pytest.raises(ConfigError, match="unknown sweep key episodes"):
         sweep_spec.load_sweep(f, ["episodes=5"])
+
+
+def test_zipped_axes_set_their_keys_together_and_shapes_get_their_own_compile():
+    spec = sweep_spec.parse_sweep({"base": TINY_BASE, "episodes_per_point": 2, "chunk_size": 4, "grid": [
+        {"keys": ["object.shape", "object.half_extents_m"],
+         "values": [["sphere", [0.02, 0.02, 0.02]], ["sphere", [0.022, 0.022, 0.022]], ["egg", [0.02, 0.02, 0.027]],
+                    ["egg", [0.021, 0.021, 0.028]]]},
+        {"key": "controller.kp_pos", "values": [0.5, 0.8]}]})
+    pts = sweep_spec.points(spec)
+    assert len(pts) == 8 and pts[0] == {"object.shape": "sphere", "object.half_extents_m": [0.02, 0.02, 0.02],
+                                        "controller.kp_pos": 0.5}
+    groups, chunks = sweep_spec.plan_chunks(spec, pts)
+    # spheres of two sizes share one compile (batched model fields); each egg mesh is its own
+    assert [sorted({pts[i]["object.shape"] for i in g}) for g in groups] == [["sphere"], ["egg"], ["egg"]]
+    assert sum(len(c.episodes) for c in chunks) == 16
+    _, chunks = sweep_spec.plan_chunks(spec, pts, skip={0, 1})
+    assert 0 not in {p for c in chunks for p, _ in c.episodes}
+    assert sweep_spec.parse_sweep(spec.as_dict()).grid == spec.grid  # the manifest's form reads back
