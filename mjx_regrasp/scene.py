@@ -34,6 +34,7 @@ OBJECT_BODY = "object"
 OBJECT_GEOM = "object"
 HOLD_WELD = "hold_object"
 OBJECT_MESH = "object_mesh"
+OBJECT_PRIORITY = 1  # above the hand's geoms (0): contacts take the object's friction
 # MJX has no ellipsoid-box or cylinder-box collision (the palm is a box): for these shapes
 # the palm and the object do not collide, in every backend alike. Grasp synthesis keeps the
 # palm `grasp.link_clearance_m` away at the start, as every link; a dropped object falls
@@ -104,6 +105,10 @@ def build_mj_model(cfg: Config, path: Path | None = None, object_pos_palm_m=None
         exclude.bodyname1, exclude.bodyname2 = kinematics.PALM_BODY, OBJECT_BODY
     geom.mass = o.mass_kg
     geom.friction = [o.friction, o.torsional_friction_m, o.rolling_friction_m]
+    # MuJoCo takes the larger of two geoms' frictions unless one has priority: without it a
+    # fingertip's mu = 1 would override any object friction below 1 (object.friction had no
+    # effect there before 2026-12-15). The object's values are the contact's.
+    geom.priority = OBJECT_PRIORITY
     spec.option.timestep = cfg.sim.timestep_s
     spec.option.iterations = cfg.sim.solver_iterations
     spec.option.ls_iterations = cfg.sim.ls_iterations

@@ -59,9 +59,31 @@ def summarize_group(df: pd.DataFrame, metric_cols: list[str]) -> dict:
     return row
 
 
+RANDOMIZED_PREFIX = "randomize."  # a sweep's per-episode drawn values: inputs, not metrics
+RANDOMIZED_BINS = 4
+
+
 def metric_columns(episodes: pd.DataFrame, exclude=()) -> list[str]:
     skip = {*ID_COLUMNS, *FLAGS, *exclude}
-    return [c for c in episodes.columns if c not in skip and pd.api.types.is_numeric_dtype(episodes[c])]
+    return [c for c in episodes.columns if c not in skip and not c.startswith(RANDOMIZED_PREFIX)
+            and pd.api.types.is_numeric_dtype(episodes[c])]
+
+
+def summarize_randomized(episodes: pd.DataFrame, drawn: list[str], carry=(), bins: int = RANDOMIZED_BINS) -> pd.DataFrame:
+    """Per point and per drawn value (domain randomisation), the summary in `bins` quantile
+    bins of that value: columns randomized (the key), bin, bin_low, bin_high, then as summarize."""
+    parts = []
+    for col in drawn:
+        df = episodes.copy()
+        cut = pd.qcut(df[col], q=min(bins, df[col].nunique()), duplicates="drop")
+        df["bin"] = cut.cat.codes
+        edges = {i: (iv.left, iv.right) for i, iv in enumerate(cut.cat.categories)}
+        s = summarize(df, by=["point", "bin"], carry=list(carry))
+        s.insert(0, "randomized", col.removeprefix(RANDOMIZED_PREFIX))
+        s.insert(3, "bin_low", [edges[b][0] for b in s["bin"]])
+        s.insert(4, "bin_high", [edges[b][1] for b in s["bin"]])
+        parts.append(s)
+    return pd.concat(parts, ignore_index=True)
 
 
 def summarize(episodes: pd.DataFrame, by: list[str] = (), carry: list[str] = ()) -> pd.DataFrame:

@@ -3,7 +3,9 @@ resumable results store with per-point statistics.
 
 Store (DIR): chunks/*.parquet (one per finished chunk, written atomically), manifest.json
 (resolved spec, points, provenance, chunk plan, chunks done, times), and when all chunks
-are done episodes.parquet, summary.parquet and summary.csv (stats.summarize per point).
+are done episodes.parquet, summary.parquet and summary.csv (stats.summarize per point),
+and with [randomize] summary_randomized.csv (per point, success in quantile bins of each
+drawn value).
 `--resume` after any interruption, SIGKILL included, finishes with the same results.
 """
 
@@ -19,7 +21,7 @@ from jax.experimental import multihost_utils
 from tqdm import tqdm
 
 from . import params as params_mod
-from . import objects, runtime, scene, stats, store
+from . import objects, randomize, runtime, scene, stats, store
 from .config import ConfigError
 from .grasp_synthesis import GraspError
 from .episode import metrics
@@ -96,6 +98,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     leader, n_proc, rank = jax.process_index() == 0, jax.process_count(), jax.process_index()
     pts = points(spec)
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
+    if spec.randomize and any(c.sim.impl == "warp" for c in cfgs):
+        raise ConfigError("[randomize] draws model fields per episode: it needs sim.impl 'jax' or 'mujoco', not 'warp'")
     no_grasp = grasp_errors(cfgs)
     manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp)
     group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp))
@@ -138,13 +142,14 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         g = chunk.group
         if g not in group_progs:
             variants, rows = group_variants(pts, cfgs, group_points[g])
-            group_progs[g] = (runtime.program(variants, padded, False, programs), rows)
+            group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=spec.randomize), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
         mine = pairs[rank * part:(rank + 1) * part] or pairs[-1:]  # a process with no real rows pads
         point_ids = np.array([p for p, _ in mine])
+        drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in mine]) if spec.randomize else None
         acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[signatures[p]] for p, _ in mine])
+                                 [rows[signatures[p]] for p, _ in mine], randomized=drawn)
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
             acc = _gather_parts(acc, len(pairs), part)
@@ -157,6 +162,10 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
                            "no_grasp": False})
         for k in axis_keys:
             df[k] = [pts[p][k] for p, _ in pairs]
+        if spec.randomize:  # each episode's drawn values, with its row
+            for col, v in zip(randomize.columns(spec.randomize),
+                              randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]).T):
+                df[col] = v
         for k, v in m.items():
             df[k] = np.asarray(v)
         store.write_atomic(out / "chunks" / chunk.name, lambda p, df=df: df.to_parquet(p, index=False))
@@ -185,3 +194,7 @@ def finalize(out: Path, axis_keys: list[str]) -> None:
     summary = stats.summarize(episodes, by=["point"], carry=[*axis_keys, "object_extent_m"])
     store.write_atomic(out / "summary.parquet", lambda p: summary.to_parquet(p, index=False))
     store.write_atomic(out / "summary.csv", lambda p: summary.to_csv(p, index=False))
+    drawn = [c for c in episodes.columns if c.startswith(stats.RANDOMIZED_PREFIX)]
+    if drawn:
+        binned = stats.summarize_randomized(episodes, drawn, carry=axis_keys)
+        store.write_atomic(out / "summary_randomized.csv", lambda p: binned.to_csv(p, index=False))

@@ -1,5 +1,5 @@
 """Sweep files: parsing and validation, the parameter points, which points share a
-compiled program, and the deterministic chunk plan. No JAX here: a bad file is refused
+compiled program, and the deterministic chunk plan. Nothing is compiled here: a bad file is refused
 before anything is compiled or written.
 
 Sweep file (TOML):
@@ -28,6 +28,9 @@ Any other key (gait, sim, episode; explore.max_cycles, estimator, filter) change
 compiled program: points are grouped by those values, one compile per group. With
 sim.impl = "warp" model keys are grouped as well.
 
+Domain randomisation (`[randomize]`, randomize.py): the object's friction and mass drawn per
+episode from its key within every point, applied as that episode's model fields.
+
 Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) with the file's `seed`
 (it becomes every point's episode.seed, so episode.seed may not be set in base or an axis):
 common random numbers across points, so points differ by their parameters, not their noise
@@ -48,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from . import randomize
 from .config import ConfigError, config_from_dict, is_traced, merge_overrides, read_toml, sections
 
 MODEL_SECTIONS = ("object", "grasp")
@@ -89,13 +93,15 @@ class SweepSpec:
     episodes_per_point: int
     seed: int
     chunk_size: int | str  # episodes per device call, or "auto"
+    randomize: tuple = ()  # randomize.Axis: drawn per episode within every point
 
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "episodes_per_point": self.episodes_per_point,
                 "seed": self.seed, "chunk_size": self.chunk_size,
                 "grid": [{"keys": list(a.key), "values": [list(v) for v in a.values]} if isinstance(a.key, tuple)
                          else {"key": a.key, "values": list(a.values)} for a in self.grid],
-                "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]}}
+                "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]},
+                "randomize": {a.key: {"low": a.low, "high": a.high, "log": a.log} for a in self.randomize}}
 
 
 def _int(d, key, lo, default=None):
@@ -134,7 +140,7 @@ def _check_not_seed(key: str, where: str) -> None:
 
 
 def parse_sweep(data: dict[str, Any]) -> SweepSpec:
-    allowed = {"name", "base", "grid", "random", "episodes_per_point", "seed", "chunk_size"}
+    allowed = {"name", "base", "grid", "random", "randomize", "episodes_per_point", "seed", "chunk_size"}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ConfigError(f"unknown sweep key {unknown[0]}; allowed: {sorted(allowed)}")
@@ -189,6 +195,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         samples=samples, episodes_per_point=_int(data, "episodes_per_point", 1, 16),
         seed=_int(data, "seed", 0, 0),
         chunk_size=_chunk_size(data),
+        randomize=randomize.parse(data.get("randomize", {})),
     )
 
 

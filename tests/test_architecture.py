@@ -22,7 +22,7 @@ LAYER = {
     # the simulator side (the experimenter's: the object and the initial grasp are here)
     "hand_model": 6, "objects": 6, "grasp_synthesis": 7, "scene": 8,
     "models": 9, "sensors": 9, "render": 9,
-    "episode": 10, "rollout": 11, "mujoco_driver": 11,
+    "episode": 10, "randomize": 10, "rollout": 11, "mujoco_driver": 11,
     # drivers
     "store": 11, "stats": 11, "sweep_spec": 11, "runtime": 12, "figures": 12,
     "experiments": 13, "sweep": 13, "bench": 13, "cli": 14,

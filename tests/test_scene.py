@@ -60,6 +60,16 @@ def test_object_parameters_come_from_config():
     assert m.geom_rbound[g.id] == pytest.approx(0.03)
 
 
+
+def test_contacts_take_the_objects_friction():
+    """MuJoCo takes the larger of two frictions unless a geom has priority: the fingertips'
+    mu = 1 must not override a more slippery object's own value."""
+    sc = scene_mod.make_scene(load_config(overrides=["sim.impl=mujoco", "object.friction=0.8"]))
+    d = scene_mod.mj_reset(sc)
+    assert d.ncon == 4
+    np.testing.assert_allclose(d.contact.friction[: d.ncon, 0], 0.8)
+
+
 def test_grasp_solution_touches_the_configured_sphere(scene, cfg):
     d = scene_mod.mj_reset(scene)
     m = scene.mj_model

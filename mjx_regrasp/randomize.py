@@ -1,0 +1,119 @@
+"""Domain randomisation within one sweep point: the object's friction and mass drawn per
+episode from the episode's own key, applied as model fields of that episode (MJX: the
+batched mjx.Model leaves under vmap; C MuJoCo: an edited copy of the MjModel per episode).
+
+Sweep file:
+    [randomize]
+    "object.friction" = { low = 0.6, high = 1.4 }
+    "object.mass_kg" = { low = 0.03, high = 0.12, log = true }
+
+A draw is u ~ U(0, 1) from fold_in(fold_in(fold_in(PRNGKey(seed), episode), SALT), axis), so
+it depends on the sweep's seed, the episode index and the axis alone (not on the batch or
+chunk size), and the values are low + u (high - low), or log-uniform. They are stored with
+each episode's row (`randomize.<key>`); `sweep.finalize` bins success against them.
+
+Mass: body_mass and body_inertia (scaled by the mass ratio: the same shape, the same density
+profile). MuJoCo's compile-time body_invweight0 / dof_invweight0, which only scale the
+constraint regularisation, stay those of the nominal mass. The object's size is not
+randomised per episode: a new size needs a new grasp (grasp synthesis on the host); sweep it
+as a grid axis instead.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from .config import ConfigError, config_from_dict
+
+KEYS = ("object.friction", "object.mass_kg")
+SALT = 2**30 + 17  # far from the cycle indices the episode folds into its own key
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    key: str
+    low: float
+    high: float
+    log: bool = False
+
+
+def parse(table) -> tuple[Axis, ...]:
+    """The sweep file's [randomize] table, validated (keys, ranges inside the config's bounds)."""
+    if not isinstance(table, dict):
+        raise ConfigError("randomize: expected a table of key = {low, high, log}")
+    axes = []
+    for key, spec in table.items():
+        if key not in KEYS:
+            raise ConfigError(f"randomize: {key!r} cannot be drawn per episode; choose from {list(KEYS)}")
+        if not isinstance(spec, dict) or set(spec) - {"low", "high", "log"} or not {"low", "high"} <= set(spec):
+            raise ConfigError(f"randomize.{key}: expected {{low = ..., high = ..., log = false}}")
+        lo, hi, log = spec["low"], spec["high"], spec.get("log", False)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)) or not lo < hi:
+            raise ConfigError(f"randomize.{key}: expected numbers low < high, got {lo!r}, {hi!r}")
+        if not isinstance(log, bool) or (log and lo <= 0):
+            raise ConfigError(f"randomize.{key}: log must be true or false, and log sampling needs low > 0")
+        section, name = key.split(".")
+        for v in (lo, hi):  # the config's own range check, with its message
+            try:
+                config_from_dict({section: {name: float(v)}})
+            except ConfigError as e:
+                raise ConfigError(f"randomize.{key}: {e}") from None
+        axes.append(Axis(key, float(lo), float(hi), log))
+    return tuple(axes)
+
+
+def draw(axes: tuple[Axis, ...], seed: int, episodes) -> np.ndarray:
+    """(n, len(axes)) values for the episodes, from their keys (see the module docstring)."""
+    episodes = np.asarray(episodes, np.int64)
+    if not axes:
+        return np.zeros((len(episodes), 0))
+
+    def one(e):
+        k = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), e), SALT)
+        return jnp.stack([jax.random.uniform(jax.random.fold_in(k, j)) for j in range(len(axes))])
+
+    u = np.asarray(jax.jit(jax.vmap(one))(jnp.asarray(episodes)), np.float64)
+    lo = np.array([a.low for a in axes])
+    hi = np.array([a.high for a in axes])
+    logs = np.array([a.log for a in axes])
+    lo_l, hi_l = np.log(np.where(logs, lo, 1.0)), np.log(np.where(logs, hi, 1.0))  # log axes have low > 0
+    return np.where(logs, np.exp(lo_l + u * (hi_l - lo_l)), lo + u * (hi - lo))
+
+
+def apply_mjx(model, axes: tuple[Axis, ...], values, geom: int, body: int):
+    """This episode's mjx.Model with the drawn values (traceable: `values` (len(axes),))."""
+    for j, a in enumerate(axes):
+        v = values[j]
+        if a.key == "object.friction":
+            model = model.replace(geom_friction=model.geom_friction.at[geom, 0].set(v))
+        elif a.key == "object.mass_kg":
+            ratio = v / model.body_mass[body]
+            model = model.replace(body_mass=model.body_mass.at[body].set(v),
+                                  body_inertia=model.body_inertia.at[body].multiply(ratio))
+    return model
+
+
+def apply_mj(m: mujoco.MjModel, axes: tuple[Axis, ...], values, geom: int, body: int) -> mujoco.MjModel:
+    """A copy of the C MuJoCo model with the drawn values (the same edits as apply_mjx)."""
+    if not axes:
+        return m
+    m = copy.copy(m)
+    for j, a in enumerate(axes):
+        v = float(values[j])
+        if a.key == "object.friction":
+            m.geom_friction[geom, 0] = v
+        elif a.key == "object.mass_kg":
+            m.body_inertia[body] *= v / m.body_mass[body]
+            m.body_mass[body] = v
+    return m
+
+
+def columns(axes: tuple[Axis, ...]) -> list[str]:
+    return [f"randomize.{a.key}" for a in axes]
+

@@ -1,0 +1,80 @@
+"""Domain randomisation (randomize.py, a sweep file's [randomize]): per-episode draws from the
+episode key, the same model edits on MJX and C MuJoCo, and a sweep whose drawn friction
+really reaches the physics (a slippery object drops) on both backends."""
+
+import mujoco
+import numpy as np
+import pandas as pd
+import pytest
+from mujoco import mjx
+from presets import TINY_BASE
+
+from mjx_regrasp import randomize, scene, sweep
+from mjx_regrasp.config import ConfigError, load_config, merge_overrides
+from mjx_regrasp.sweep_spec import parse_sweep
+
+AXES = randomize.parse({"object.friction": {"low": 0.6, "high": 1.4},
+                        "object.mass_kg": {"low": 0.03, "high": 0.12, "log": True}})
+
+
+def test_draws_come_from_the_episode_key_alone():
+    a = randomize.draw(AXES, 5, np.arange(6))
+    b = randomize.draw(AXES, 5, [3, 4, 5])
+    np.testing.assert_array_equal(a[3:], b)  # not the batch or chunk
+    assert not np.allclose(a, randomize.draw(AXES, 6, np.arange(6)))  # the seed
+    assert ((a[:, 0] >= 0.6) & (a[:, 0] <= 1.4)).all() and ((a[:, 1] >= 0.03) & (a[:, 1] <= 0.12)).all()
+    many = randomize.draw(AXES, 0, np.arange(2000))
+    # log-uniform: log(mass) uniform, so its median is the geometric mean (2000 draws: 3 % tolerance)
+    assert np.median(many[:, 1]) == pytest.approx(np.sqrt(0.03 * 0.12), rel=0.03)
+    assert np.median(many[:, 0]) == pytest.approx(1.0, rel=0.03)
+
+
+@pytest.mark.parametrize("table, fragment", [
+    ({"object.radius_m": {"low": 0.01, "high": 0.02}}, "cannot be drawn per episode"),
+    ({"object.friction": {"low": 1.0, "high": 0.5}}, "low < high"),
+    ({"object.friction": {"low": 0.01, "high": 0.5}}, "object.friction: expected >= 0.05"),
+    ({"object.mass_kg": {"low": 0.0, "high": 0.1, "log": True}}, "log sampling needs low > 0"),
+    ({"object.friction": [0.5, 1.0]}, "expected {low = ..., high = ..., log = false}"),
+])
+def test_bad_randomize_tables_name_the_key(table, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        randomize.parse(table)
+
+
+def test_mjx_and_c_mujoco_get_the_same_edits():
+    sc = scene.make_scene(load_config(overrides=["sim.impl=mujoco"]))
+    m = sc.mj_model
+    geom, body = m.geom(scene.OBJECT_GEOM).id, m.body(scene.OBJECT_BODY).id
+    values = np.array([0.7, 0.09])
+    edited = randomize.apply_mj(m, AXES, values, geom, body)
+    assert m.geom_friction[geom, 0] == pytest.approx(1.0)  # the original is untouched
+    assert edited.geom_friction[geom, 0] == pytest.approx(0.7) and edited.body_mass[body] == pytest.approx(0.09)
+    np.testing.assert_allclose(edited.body_inertia[body], m.body_inertia[body] * 0.09 / m.body_mass[body])
+    via_mjx = randomize.apply_mjx(mjx.put_model(m), AXES, values, geom, body)
+    ref = mjx.put_model(edited)
+    for field in ("geom_friction", "body_mass", "body_inertia"):
+        np.testing.assert_allclose(np.asarray(getattr(via_mjx, field)), np.asarray(getattr(ref, field)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("impl", ["mujoco", "jax"])
+def test_a_drawn_slippery_object_drops_and_the_draws_are_stored(tmp_path, impl):
+    base = merge_overrides(TINY_BASE, [f"sim.impl='{impl}'"])
+    spec = parse_sweep({"name": "r", "base": base, "episodes_per_point": 2, "seed": 0, "chunk_size": 2,
+                        "grid": [{"key": "controller.kp_pos", "values": [0.5]}],
+                        "randomize": {"object.friction": {"low": 0.05, "high": 0.06},
+                                      "object.mass_kg": {"low": 0.04, "high": 0.06}}})
+    out = sweep.run_sweep(spec, tmp_path / impl, progress=False)
+    e = pd.read_parquet(out / "episodes.parquet")
+    np.testing.assert_allclose(e[["randomize.object.friction", "randomize.object.mass_kg"]].to_numpy(),
+                               randomize.draw(spec.randomize, 0, [0, 1]))
+    assert e["dropped"].all()  # at mu = 0.05 nothing holds the sphere (the nominal mu = 1 holds it)
+    binned = pd.read_csv(out / "summary_randomized.csv")
+    assert set(binned["randomized"]) == {"object.friction", "object.mass_kg"} and binned["n"].sum() == 4
+
+
+def test_warp_refuses_randomize(tmp_path):
+    spec = parse_sweep({"name": "r", "base": merge_overrides(TINY_BASE, ["sim.impl='warp'"]), "episodes_per_point": 1,
+                        "randomize": {"object.friction": {"low": 0.5, "high": 0.6}}})
+    with pytest.raises(ConfigError, match="needs sim.impl 'jax' or 'mujoco'"):
+        sweep.run_sweep(spec, tmp_path / "w", progress=False)
+    assert not (tmp_path / "w").exists()
