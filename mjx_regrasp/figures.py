@@ -16,6 +16,7 @@ import pandas as pd  # noqa: E402
 
 from . import gait, objects  # noqa: E402
 from .config import FINGERS, Config  # noqa: E402
+from .stats import wilson_interval  # noqa: E402
 from .store import read_manifest  # noqa: E402
 
 FINGER_LABEL = {"th": "T (thumb)", "ff": "F (fore)", "mf": "M (middle)", "rf": "R (ring)"}
@@ -225,25 +226,29 @@ def plot_sweep(store: Path, out: Path | None = None) -> list[Path]:
 
 
 def plot_shapes(summary: pd.DataFrame, manifest: dict, path: Path) -> Path:
-    """Success, drop and no-grasp rates against the object's size, one line per shape (and
-    per value of any other axis), Wilson 95 % intervals."""
+    """Held, success (within the bounds), drop and no-grasp rates against the object's size,
+    one line per shape (and per value of any other axis), Wilson 95 % intervals."""
     axes = [a for a in manifest["points"][0] if a not in ("object.shape", "object.half_extents_m")]
-    fig, panels = plt.subplots(1, 3, figsize=(13, 3.8))
+    summary = summary.copy()
+    ci = np.array([wilson_interval(h, n) for h, n in zip(summary["held"], summary["n"])])
+    summary["held_rate"], summary["held_ci_low"], summary["held_ci_high"] = summary["held"] / summary["n"], ci[:, 0], ci[:, 1]
+    fig, panels = plt.subplots(1, 4, figsize=(17, 4.2), sharey=True)
     keys = ["object.shape", *axes]
     for label, df in summary.groupby(keys):
         label = label if isinstance(label, tuple) else (label,)
         df = df.sort_values("object_extent_m")
         x = df["object_extent_m"].to_numpy(float) * 100
         name = ", ".join([str(label[0])] + [f"{a}={_label(v)}" for a, v in zip(axes, label[1:])])
-        for ax, metric in zip(panels, ("success_rate", "drop_rate")):
+        for ax, metric in zip(panels, ("held_rate", "success_rate", "drop_rate")):
             _metric_panel(ax, x, df, metric, name)
-        panels[2].plot(x, df["no_grasp"] / df["n"], "o-", ms=4, label=name)
-        panels[2].set_title("no grasp found (fraction)", fontsize=9)
+        panels[3].plot(x, df["no_grasp"] / df["n"], "o-", ms=4, label=name)
+    panels[1].set_title("success_rate (held, within both bounds)", fontsize=9)
+    panels[3].set_title("no grasp found (fraction)", fontsize=9)
     for ax in panels:
         ax.set_xlabel("object size across [cm]")
-    panels[0].legend(fontsize=7)
-    fig.suptitle(f"{manifest['spec']['name']}: by shape and size", fontsize=10)
-    fig.tight_layout()
+    fig.legend(*panels[0].get_legend_handles_labels(), loc="lower center", ncol=4, fontsize=7)
+    fig.suptitle(f"{manifest['spec']['name']}: by shape and size (Wilson 95 %)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
