@@ -313,7 +313,7 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                 if near[i].max() < fails["miss"][0]:
                     fails["miss"] = (near[i].max(), FINGERS[int(np.argmax(near[i]))])
                 continue
-            keep = keep[np.argsort(near[keep].max(-1), kind="stable")][:SCREEN_BATCH]
+            keep = keep[:SCREEN_BATCH]  # nearest the seed first (the grid's order), not the most reachable
             pick = np.resize(keep, SCREEN_BATCH)
             z, miss, margin = reach(kin, targets[pick], SCREEN_ITERATIONS)
             z, miss, margin, sub = z[:len(keep)], miss[:len(keep)], margin[:len(keep)], keep

@@ -24,8 +24,10 @@ from mjx_regrasp.sweep_spec import parse_sweep
 # 0.02 N in one episode's force-error RMS, for another chunk size and for a 2-device mesh alike).
 # Per-episode values are therefore equal only to these tolerances in float32. Tolerances by unit:
 # stability_branch_fraction counts exploring cycles below a threshold: where phi_s grazes it,
-# float32 rounding moves the crossing by a few cycles (measured 2 of a tiny episode's 20)
-CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2, "branch_fraction": 0.2}
+# float32 rounding moves the crossing by a few cycles (measured 2 of a tiny episode's 20 at
+# 241ef4e; 5 of 20 in one episode at 8ba6305, where the one-device reference differs from the
+# 2-device, 2-process, C MuJoCo and warp runs, which agree with each other)
+CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2, "branch_fraction": 0.3}
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
 
