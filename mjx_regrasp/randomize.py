@@ -37,6 +37,8 @@ SALT = 2**30 + 17  # far from the cycle indices the episode folds into its own k
 
 @dataclasses.dataclass(frozen=True)
 class Axis:
+    """A drawn value's key and range (uniform, or log-uniform with `log`)."""
+
     key: str
     low: float
     high: float

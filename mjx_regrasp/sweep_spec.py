@@ -75,12 +75,9 @@ class GridAxis:
         return dict(zip(self.key, value)) if isinstance(self.key, tuple) else {self.key: value}
 
 
-@dataclasses.dataclass(frozen=True)
-class RandomAxis:
-    key: str
-    low: float
-    high: float
-    log: bool = False
+# a random axis ([random]: one draw per point) has the fields of a randomize axis ([randomize]:
+# one draw per episode): key, low, high, log
+RandomAxis = randomize.Axis
 
 
 @dataclasses.dataclass(frozen=True)
