@@ -231,7 +231,8 @@ def plot_shapes(summary: pd.DataFrame, manifest: dict, path: Path) -> Path:
     axes = [a for a in manifest["points"][0] if a not in ("object.shape", "object.half_extents_m")]
     summary = summary.copy()
     ci = np.array([wilson_interval(h, n) for h, n in zip(summary["held"], summary["n"])])
-    summary["held_rate"], summary["held_ci_low"], summary["held_ci_high"] = summary["held"] / summary["n"], ci[:, 0], ci[:, 1]
+    summary["held_rate"] = summary["held"] / summary["n"]
+    summary["held_ci_low"], summary["held_ci_high"] = ci[:, 0], ci[:, 1]
     fig, panels = plt.subplots(1, 4, figsize=(17, 4.2), sharey=True)
     keys = ["object.shape", *axes]
     for label, df in summary.groupby(keys):

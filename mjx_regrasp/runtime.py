@@ -136,8 +136,8 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
         geom, body = m0.geom(scene_mod.OBJECT_GEOM).id, m0.body(scene_mod.OBJECT_BODY).id
 
         def run_c(e, p, rows, rand=None):
-            models = None if not randomized else [randomize.apply_mj(scenes[r].mj_model, randomized, rand[i], geom, body)
-                                                  for i, r in enumerate(rows)]
+            models = None if not randomized else [
+                randomize.apply_mj(scenes[r].mj_model, randomized, rand[i], geom, body) for i, r in enumerate(rows)]
             s, log = driver.run(e, broadcast(p, len(e)) if shared else p, rows, with_log, models=models)
             return s.acc, log
 

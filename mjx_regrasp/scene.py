@@ -25,7 +25,7 @@ import numpy as np
 from mujoco import mjx
 
 from . import grasp_synthesis, hand_model, kinematics, objects
-from .config import FINGERS, Config, ConfigError
+from .config import FINGERS, Config
 from .spatial import quat_mul
 
 SCENE_FILE = "scene.xml"
@@ -112,7 +112,8 @@ def build_mj_model(cfg: Config, path: Path | None = None, object_pos_palm_m=None
     spec.option.timestep = cfg.sim.timestep_s
     spec.option.iterations = cfg.sim.solver_iterations
     spec.option.ls_iterations = cfg.sim.ls_iterations
-    spec.option.cone = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}[cfg.sim.cone]
+    cones = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+    spec.option.cone = cones[cfg.sim.cone]
     spec.option.impratio = cfg.sim.impratio
     m = spec.compile()
     palm_pos, palm_rot = palm_pose(m)

@@ -69,7 +69,8 @@ def metric_columns(episodes: pd.DataFrame, exclude=()) -> list[str]:
             and pd.api.types.is_numeric_dtype(episodes[c])]
 
 
-def summarize_randomized(episodes: pd.DataFrame, drawn: list[str], carry=(), bins: int = RANDOMIZED_BINS) -> pd.DataFrame:
+def summarize_randomized(episodes: pd.DataFrame, drawn: list[str], carry=(),
+                         bins: int = RANDOMIZED_BINS) -> pd.DataFrame:
     """Per point and per drawn value (domain randomisation), the summary in `bins` quantile
     bins of that value: columns randomized (the key), bin, bin_low, bin_high, then as summarize."""
     parts = []

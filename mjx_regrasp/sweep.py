@@ -20,11 +20,11 @@ import pandas as pd
 from jax.experimental import multihost_utils
 from tqdm import tqdm
 
-from . import params as params_mod
 from . import objects, randomize, runtime, scene, stats, store
+from . import params as params_mod
 from .config import ConfigError
-from .grasp_synthesis import GraspError
 from .episode import metrics
+from .grasp_synthesis import GraspError
 from .sweep_spec import (
     SweepSpec,
     group_variants,
@@ -126,7 +126,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
                                "diverged": False, "no_grasp": True, "meets_bounds": False, "grasp_error": msg})
             for k in axis_keys:
                 df[k] = [pts[i][k]] * len(df)
-            store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}.parquet", lambda p, df=df: df.to_parquet(p, index=False))
+            store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}.parquet",
+                               lambda p, df=df: df.to_parquet(p, index=False))
     todo = [c for c in chunks if c.name not in done]
     total = sum(len(c.episodes) for c in chunks)
     bar = tqdm(total=total, initial=total - sum(len(c.episodes) for c in todo), unit="ep",

@@ -150,7 +150,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     grid = []
     for i, ax in enumerate(data.get("grid", [])):
         if not isinstance(ax, dict) or set(ax) - {"key", "keys", "values"} or len({"key", "keys"} & set(ax)) != 1:
-            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}} or {{keys = [...], values = [[...], ...]}}")
+            raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}} or "
+                              "{keys = [...], values = [[...], ...]}")
         keys = ax.get("keys", [ax.get("key")])
         if "keys" in ax and (not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys)):
             raise ConfigError(f"grid[{i}]: keys must be a non-empty list of config keys")

@@ -2,7 +2,6 @@
 episode key, the same model edits on MJX and C MuJoCo, and a sweep whose drawn friction
 really reaches the physics (a slippery object drops) on both backends."""
 
-import mujoco
 import numpy as np
 import pandas as pd
 import pytest

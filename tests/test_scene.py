@@ -116,7 +116,8 @@ def test_unreachable_grasp_is_a_config_error():
 def test_initial_grasp_touches_the_object_with_the_fingertips_only(scene, cfg):
     """Only the fingertips sense contact: every other link must clear the sphere."""
     m = scene.mj_model
-    gaps = grasp_synthesis.link_clearances(m, scene.qpos0, m.geom("object").id, {m.geom(f"{f}_tip").id for f in FINGERS})
+    tips = {m.geom(f"{f}_tip").id for f in FINGERS}
+    gaps = grasp_synthesis.link_clearances(m, scene.qpos0, m.geom("object").id, tips)
     assert len(gaps) >= 8  # proximal and middle links of four fingers, and the palm
     assert min(gaps.values()) >= cfg.grasp.link_clearance_m
     d = scene_mod.mj_reset(scene)
