@@ -25,6 +25,21 @@ def test_render_scene_png(tmp_path, cfg):
     assert np.ptp(img[..., :3]) > 0.5
 
 
+@pytest.mark.parametrize("shape, half", [("ellipsoid", [0.016, 0.02, 0.017]), ("capsule", [0.0175, 0.0175, 0.025]),
+                                         ("cylinder", [0.016, 0.016, 0.02]), ("egg", [0.0228, 0.0228, 0.03])])
+def test_every_shape_renders(tmp_path, shape, half):
+    """`mjx-regrasp render --set object.shape=...`: the object is drawn (its blue patch: the
+    4-5 cm objects behind the fingers fill 0.5-0.9 % of the picture, measured; nothing else in
+    the scene is that blue)."""
+    cfg = load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}"])
+    img = image.imread(render_scene(cfg, tmp_path / f"{shape}.png", width=320, height=240))
+    blue = (img[..., 2] > 0.6) & (img[..., 0] < 0.45)
+    assert blue.mean() > 0.003
+    hidden = load_config(overrides=["sim.impl=mujoco", "object.half_extents_m=[0.005, 0.005, 0.005]"])
+    img0 = image.imread(render_scene(hidden, tmp_path / "tiny.png", width=320, height=240))
+    assert ((img0[..., 2] > 0.6) & (img0[..., 0] < 0.45)).mean() < blue.mean() / 3
+
+
 def test_replay_writes_one_frame_per_log_row(tmp_path):
     """Issue 13: an episode run with episode.log_qpos keeps its physics state; replay draws it
     at the log rate, to mp4 (the [video] extra) and to GIF, one frame per logged cycle."""
