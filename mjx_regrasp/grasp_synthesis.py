@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import grasp_quality, kinematics, objects
+from . import force_planner, grasp_quality, kinematics, objects
 from .config import FINGERS, Config, ConfigError
 from .spatial import quat_to_mat
 
@@ -117,25 +117,24 @@ def contacts(cfg: Config, azimuth_rad, quat, elevation_rad: float = 0.0) -> tupl
 
 
 def closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> dict:
-    """For every three-finger set: the worst planned force's angle from the inward normal as
-    a fraction of the cone half angle, and the smallest sigma_min."""
-    half_angle = math.atan(cfg.object.friction)
-    worst = 0.0
-    for s in range(len(FINGERS)):
-        mask = np.arange(len(FINGERS)) != s
-        pbar = points[mask].mean(0)
-        for i in np.flatnonzero(mask):
-            f = pbar - points[i]
-            cosang = float(np.dot(f, -normals[i]) / max(np.linalg.norm(f), 1e-12))
-            worst = max(worst, math.acos(min(max(cosang, -1.0), 1.0)) / half_angle)
-    sig = float(_set_sigmas(jnp.asarray(points), cfg.controller.char_length_m).min())
-    return {"cone_fraction": worst, "sigma_min": sig}
+    """For every three-finger set: the worst of the force planner's forces (its own plan,
+    as the controller makes it) by angle from the inward normal, as a fraction of the cone
+    half angle, and the smallest sigma_min."""
+    cosang, sig = _set_closure(jnp.asarray(points), jnp.asarray(normals), cfg.controller.char_length_m)
+    worst = float(np.arccos(np.clip(np.asarray(cosang, np.float64), -1.0, 1.0)).max())
+    return {"cone_fraction": worst / math.atan(cfg.object.friction), "sigma_min": float(np.min(sig))}
 
 
 @jax.jit
-def _set_sigmas(points, char_length_m):
-    masks = ~jnp.eye(points.shape[0], dtype=bool)
-    return jax.vmap(lambda mk: grasp_quality.sigma_min(points, mk, char_length_m))(masks)
+def _set_closure(points, normals, char_length_m):
+    """Per set (one finger left out): the cosine of each passive force's angle from the inward
+    normal (the left-out finger's entry is 1), and the set's sigma_min."""
+    def one(passive):
+        plan = force_planner.plan(points, -normals, passive, 1.0, 0.0)
+        cosang = jnp.einsum("fi,fi->f", plan.direction, -normals)
+        return jnp.where(passive, cosang, 1.0), grasp_quality.sigma_min(points, passive, char_length_m)
+
+    return jax.vmap(one)(~jnp.eye(points.shape[0], dtype=bool))
 
 
 def tip_targets(kin: kinematics.HandKinematics, centre: np.ndarray, points: np.ndarray, normals: np.ndarray,
@@ -187,8 +186,9 @@ def reach(kin: kinematics.HandKinematics, targets: np.ndarray,
     return np.asarray(z, np.float64), miss, np.minimum(frac, 1.0 - frac).min(-1)
 
 
-def object_qpos(m: mujoco.MjModel, palm_pos, palm_rot, centre_palm, quat_palm) -> np.ndarray:
-    """The object's free-joint qpos (7,) for a centre and orientation given in the palm frame."""
+def object_qpos(palm_pos, palm_rot, centre_palm, quat_palm) -> np.ndarray:
+    """The object's world pose as a free-joint qpos (7,) for a centre and orientation given in
+    the palm frame (scene.build_mj_model places the body with it too)."""
     pq = np.zeros(4)
     mujoco.mju_mat2Quat(pq, np.asarray(palm_rot).reshape(-1))
     q = np.asarray(quat_palm, float)
@@ -273,7 +273,7 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
     def clearance(zi, centre, quat):
         qpos = m.qpos0.copy()
         qpos[hand_qpos_adr] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(zi)))
-        qpos[object_qpos_adr] = object_qpos(m, palm_pos, palm_rot, centre, quat)
+        qpos[object_qpos_adr] = object_qpos(palm_pos, palm_rot, centre, quat)
         gaps = link_clearances(m, qpos, obj_geom, tips)
         return min(gaps.items(), key=lambda kv: kv[1]) if gaps else ("", np.inf)
 

@@ -16,6 +16,8 @@ collides with), so grasp targets sit on the collision surface, not on an idealis
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.spatial import ConvexHull
 
@@ -74,19 +76,16 @@ def _sdf(cfg: ObjectConfig, x: np.ndarray) -> np.ndarray:
     if cfg.shape == "cylinder":
         return np.maximum(np.linalg.norm(x[..., :2], axis=-1) - hx, np.abs(x[..., 2]) - hz)
     if cfg.shape == "egg":
-        eq = _egg_hull(cfg.half_extents_m).equations  # outward unit normals n and offsets b: n.x + b <= 0
+        # outward unit normals n and offsets b: n.x + b <= 0 (half_extents_m: a tuple of floats)
+        eq = _egg_hull(cfg.half_extents_m).equations
         return (x @ eq[:, :3].T + eq[:, 3]).max(-1)
     raise ValueError(f"object.shape: expected one of {list(SHAPES)}, got {cfg.shape!r}")
 
 
-_HULLS: dict[tuple, ConvexHull] = {}
-
-
-def _egg_hull(half_extents_m) -> ConvexHull:
-    key = tuple(float(h) for h in half_extents_m)
-    if key not in _HULLS:
-        _HULLS[key] = ConvexHull(egg_mesh(key)[0])
-    return _HULLS[key]
+@functools.lru_cache(maxsize=64)
+def _egg_hull(half_extents_m: tuple[float, float, float]) -> ConvexHull:
+    """The egg's hull (its facets are the signed distance), once per size."""
+    return ConvexHull(egg_mesh(half_extents_m)[0])
 
 
 def surface(cfg: ObjectConfig, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -75,17 +76,21 @@ def draw(axes: tuple[Axis, ...], seed: int, episodes) -> np.ndarray:
     episodes = np.asarray(episodes, np.int64)
     if not axes:
         return np.zeros((len(episodes), 0))
-
-    def one(e):
-        k = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), e), SALT)
-        return jnp.stack([jax.random.uniform(jax.random.fold_in(k, j)) for j in range(len(axes))])
-
-    u = np.asarray(jax.jit(jax.vmap(one))(jnp.asarray(episodes)), np.float64)
+    u = np.asarray(_uniforms(seed, jnp.asarray(episodes), len(axes)), np.float64)
     lo = np.array([a.low for a in axes])
     hi = np.array([a.high for a in axes])
     logs = np.array([a.log for a in axes])
     lo_l, hi_l = np.log(np.where(logs, lo, 1.0)), np.log(np.where(logs, hi, 1.0))  # log axes have low > 0
     return np.where(logs, np.exp(lo_l + u * (hi_l - lo_l)), lo + u * (hi - lo))
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _uniforms(seed, episodes, n_axes: int):
+    def one(e):
+        k = jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(seed), e), SALT)
+        return jnp.stack([jax.random.uniform(jax.random.fold_in(k, j)) for j in range(n_axes)])
+
+    return jax.vmap(one)(episodes)
 
 
 def apply_mjx(model, axes: tuple[Axis, ...], values, geom: int, body: int):

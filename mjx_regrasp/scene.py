@@ -119,16 +119,10 @@ def build_mj_model(cfg: Config, path: Path | None = None, object_pos_palm_m=None
     palm_pos, palm_rot = palm_pose(m)
     if object_pos_palm_m is None:
         object_pos_palm_m = cfg.grasp.object_pos_palm_m or grasp_synthesis.SEED_CENTRE_M
-    body.pos = palm_pos + palm_rot @ np.asarray(object_pos_palm_m, float)
-    palm_quat = np.zeros(4)
-    mujoco.mju_mat2Quat(palm_quat, palm_rot.reshape(-1))
     if object_quat_palm is None:
         object_quat_palm = cfg.grasp.object_quat_palm or grasp_synthesis.SEED_QUAT
-    obj_quat = np.asarray(object_quat_palm, dtype=float)
-    obj_quat = obj_quat / np.linalg.norm(obj_quat)
-    world_quat = np.zeros(4)
-    mujoco.mju_mulQuat(world_quat, palm_quat, obj_quat)
-    body.quat = world_quat
+    pose = grasp_synthesis.object_qpos(palm_pos, palm_rot, object_pos_palm_m, object_quat_palm)
+    body.pos, body.quat = pose[:3], pose[3:]
     try:
         return spec.compile()
     except Exception as e:

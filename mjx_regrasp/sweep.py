@@ -71,6 +71,16 @@ def _gather_parts(tree, n: int, part: int):
     return jax.tree.map(lambda a: np.asarray(a).reshape(-1, *a.shape[2:])[:n], gathered)
 
 
+def _episode_rows(spec: SweepSpec, pts, cfgs, axis_keys, pairs, **columns) -> pd.DataFrame:
+    """The identifying columns of (point, episode) rows: point, episode, seed, the object's
+    size across, the point's axis values; then `columns`."""
+    df = pd.DataFrame({"point": [p for p, _ in pairs], "episode": [e for _, e in pairs], "seed": spec.seed,
+                       "object_extent_m": [objects.extent_m(cfgs[p].object) for p, _ in pairs], **columns})
+    for k in axis_keys:
+        df[k] = [pts[p][k] for p, _ in pairs]
+    return df
+
+
 def grasp_errors(cfgs: list) -> dict[int, str]:
     """Points whose object has no grasp (grasp synthesis' message), checked before anything
     runs: such a point is counted (no_grasp), not allowed to stop the sweep."""
@@ -121,11 +131,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     axis_keys = list(pts[0].keys()) if pts else []
     if leader:
         for i, msg in no_grasp.items():  # counted as failures: one row per episode, nothing ran
-            df = pd.DataFrame({"point": i, "episode": np.arange(spec.episodes_per_point), "seed": spec.seed,
-                               "object_extent_m": objects.extent_m(cfgs[i].object), "dropped": False,
-                               "diverged": False, "no_grasp": True, "meets_bounds": False, "grasp_error": msg})
-            for k in axis_keys:
-                df[k] = [pts[i][k]] * len(df)
+            df = _episode_rows(spec, pts, cfgs, axis_keys, [(i, e) for e in range(spec.episodes_per_point)],
+                               dropped=False, diverged=False, no_grasp=True, meets_bounds=False, grasp_error=msg)
             store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}.parquet",
                                lambda p, df=df: df.to_parquet(p, index=False))
     todo = [c for c in chunks if c.name not in done]
@@ -146,26 +153,24 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=spec.randomize), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
-        mine = pairs[rank * part:(rank + 1) * part] or pairs[-1:]  # a process with no real rows pads
+        # this process's share of the chunk; a process with no real rows pads with the last one
+        share = list(range(rank * part, min((rank + 1) * part, len(pairs)))) or [len(pairs) - 1]
+        mine = [pairs[i] for i in share]
         point_ids = np.array([p for p, _ in mine])
-        drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in mine]) if spec.randomize else None
+        # each episode's drawn values (from its key alone), drawn once for the whole chunk
+        drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]) if spec.randomize else None
         acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[signatures[p]] for p, _ in mine], randomized=drawn)
+                                 [rows[signatures[p]] for p, _ in mine],
+                                 randomized=None if drawn is None else drawn[share])
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
             acc = _gather_parts(acc, len(pairs), part)
         if not leader:  # only the first process writes the store
             continue
         m = metrics(acc, prog.cfg)
-        point_ids = np.array([p for p, _ in pairs])
-        df = pd.DataFrame({"point": point_ids, "episode": [e for _, e in pairs], "seed": spec.seed,
-                           "object_extent_m": [objects.extent_m(cfgs[p].object) for p, _ in pairs],
-                           "no_grasp": False})
-        for k in axis_keys:
-            df[k] = [pts[p][k] for p, _ in pairs]
+        df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, no_grasp=False)
         if spec.randomize:  # each episode's drawn values, with its row
-            for col, v in zip(randomize.columns(spec.randomize),
-                              randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]).T):
+            for col, v in zip(randomize.columns(spec.randomize), drawn.T):
                 df[col] = v
         for k, v in m.items():
             df[k] = np.asarray(v)
