@@ -8,6 +8,7 @@
 # A plan is a bash file of steps, each a call of
 #   bench NAME SECONDS BENCH_ARGS...     `mjx-regrasp bench`, results in NAME/ (its own json)
 #   sweep NAME SECONDS SWEEP_FILE ARGS... `mjx-regrasp sweep`, store in NAME/
+#   step NAME SECONDS COMMAND...          any command; $WORK is the packed folder
 # Each step has its own time limit, so one slow step cannot eat the rest. Everything (bench
 # json and logs, each sweep's summary.csv, episodes table, manifest) is packed into
 # $OUT/results.tgz after every step (a call brings back at most 8 files).
@@ -38,6 +39,13 @@ sweep() {
   local t0=$SECONDS
   timeout "$t" python3 -m mjx_regrasp.cli sweep "$file" --out "$WORK/$name" --no-progress "$@" 2>&1 \
     | grep -v Warning | tee "$WORK/$name.log"
+  echo "== rc ${PIPESTATUS[0]} in $((SECONDS - t0)) s" | tee -a "$WORK/plan.log"; pack
+}
+step() {
+  local name=$1 t=$2; shift 2
+  echo "== step $name ($t s): $*" | tee -a "$WORK/plan.log"
+  local t0=$SECONDS
+  timeout "$t" "$@" 2>&1 | grep -v Warning | tee "$WORK/$name.log"
   echo "== rc ${PIPESTATUS[0]} in $((SECONDS - t0)) s" | tee -a "$WORK/plan.log"; pack
 }
 source "$PLAN"

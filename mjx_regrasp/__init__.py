@@ -43,6 +43,7 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "FINGERS": "config", "Config": "config", "ConfigError": "config", "load_config": "config",
+    "fastest_impl": "config",
     "Params": "params", "Observation": "observation", "HandKinematics": "kinematics",
     "Controller": "controller", "ModelError": "scene", "Scene": "scene", "make_scene": "scene",
     "mj_reset": "scene", "reset": "scene", "set_object_fixed": "scene", "step": "scene",

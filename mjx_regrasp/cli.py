@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 
 from . import bench, experiments, figures, rollout, scene
-from .config import FINGERS, ConfigError, config_from_dict, load_config, to_dict
+from .config import (FINGERS, ConfigError, config_from_dict, fastest_impl, load_config, merge_overrides, read_toml,
+                     to_dict)
 from .render import render_scene, replay
 from .runtime import enable_compilation_cache, init_distributed
 from .scene import ModelError
@@ -28,7 +29,14 @@ from .sweep_spec import load_sweep
 
 
 def _hold(args) -> int:
-    cfg = load_config(args.config, args.set)
+    """The grasp-and-hold check is an MJX rollout (rollout.py): sim.impl auto means jax on a
+    CPU here (C MuJoCo has no such rollout; asked for explicitly it is refused)."""
+    raw = merge_overrides({} if args.config is None else read_toml(args.config), args.set)
+    auto = raw.get("sim", {}).get("impl", "auto") == "auto"
+    cfg = load_config(args.config, [*args.set, *(["sim.impl=jax"] if auto and fastest_impl() == "mujoco" else [])])
+    if cfg.sim.impl == "mujoco":
+        raise ConfigError("hold: sim.impl 'mujoco' has no grasp-and-hold rollout; use 'jax' or 'warp' "
+                          "(the episode and sweep commands run on C MuJoCo)")
     h = cfg.hold
     out = fresh_dir(args.out) if args.out else None
     enable_compilation_cache()
@@ -121,10 +129,10 @@ def _reproduce(args) -> int:
 
 
 def _sweep(args) -> int:
+    if args.coordinator:  # first: sim.impl=auto asks JAX for its backend while the file loads
+        init_distributed(args.coordinator, args.num_processes, args.process_id)
     spec = load_sweep(args.file, args.set)
     out = Path(args.out)
-    if args.coordinator:
-        init_distributed(args.coordinator, args.num_processes, args.process_id)
     enable_compilation_cache()
     run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
     if jax.process_index() != 0:  # process 0 reports; the others computed their shards

@@ -107,9 +107,9 @@ class _Section:
 @dataclasses.dataclass(frozen=True)
 class SimConfig(_Section):
     _key = "sim"
-    impl: str = _field("jax", choices=("jax", "warp", "mujoco"),
+    impl: str = _field("auto", choices=("auto", "jax", "warp", "mujoco"),
                        doc="physics: MJX's jax or warp backend, or C MuJoCo on all host cores (the controller "
-                           "stays batched JAX)")
+                           "stays batched JAX); auto = the fastest present (fastest_impl), resolved on load")
     timestep_s: float = _field(0.002, 1e-4, 0.01, doc="physics step")
     substeps: int = _field(5, 1, 100, doc="physics steps per control cycle")
     solver_iterations: int = _field(20, 1, 200)
@@ -119,9 +119,28 @@ class SimConfig(_Section):
     contacts_per_world: int = _field(24, 1, 512, doc="warp: contact slots per episode")
     constraints_per_world: int = _field(192, 1, 4096, doc="warp: constraint rows per episode")
 
+    def validate(self) -> None:
+        if self.impl == "auto":  # the config holds the backend it runs on: manifests name it
+            object.__setattr__(self, "impl", fastest_impl())
+
     @property
     def control_dt_s(self) -> float:
         return self.timestep_s * self.substeps
+
+
+def fastest_impl() -> str:
+    """What `sim.impl = "auto"` runs on: MJX-Warp on a GPU where warp-lang is installed, MJX-JAX
+    on a GPU without it, C MuJoCo on all host cores without a GPU (measured in
+    benchmarks/README.md and docs/results.md: warp 3.6x jax on an H100; C MuJoCo 8x MJX-JAX
+    on a 2-core CPU). It asks JAX for its default backend, which starts JAX: a run of several
+    processes calls runtime.init_distributed before it loads a config (the CLI does)."""
+    import importlib.util
+
+    import jax
+
+    if jax.default_backend() == "cpu":
+        return "mujoco"
+    return "warp" if importlib.util.find_spec("warp") is not None else "jax"
 
 
 @dataclasses.dataclass(frozen=True)

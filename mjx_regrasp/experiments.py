@@ -34,7 +34,7 @@ def with_overrides(cfg: Config, **sections) -> Config:
 
 
 def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: dict | None = None):
-    """Run `batch` episodes (indices 0..batch-1, or the given `episodes`) in MJX;
+    """Run `batch` episodes (indices 0..batch-1, or the given `episodes`) on cfg.sim.impl;
     returns (metrics, log, wall_s). metrics: name -> (B,); log: field -> (B, T, ...).
 
     Gains, Algorithm 1 settings and noise (config.py's traced fields) enter the compiled

@@ -264,6 +264,21 @@ def initial_data(scene: Scene, model: mjx.Model | None = None, qpos0=None, ctrl0
     return mjx.forward(model, d)
 
 
+_forward = jax.jit(mjx.forward)  # the model is an argument: scenes of one structure share the compile
+
+
+def _initial_one(scene: Scene) -> mjx.Data:
+    """One episode's initial data (MJX-JAX), as initial_data computes it, through one jitted
+    mjx.forward for all scenes (compiling it again per call cost ~11 s on a 2-core CPU)."""
+    m, ix = scene.mj_model, scene.index
+    d = mjx.make_data(m, impl="jax")
+    qpos0 = jnp.asarray(scene.qpos0)
+    ctrl = np.zeros(m.nu)
+    ctrl[ix.actuators] = scene.ctrl0
+    d = d.replace(qpos=qpos0, ctrl=jnp.asarray(ctrl, qpos0.dtype), eq_active=d.eq_active.at[ix.hold_weld].set(True))
+    return _forward(scene.model, d)
+
+
 def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
     """Initial grasp with the object welded; `batch` adds a leading episode axis."""
     n = 1 if batch is None else batch
@@ -271,16 +286,20 @@ def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
         raise ModelError("reset: sim.impl='mujoco' has no MJX model; use mj_reset (C MuJoCo)")
     if n < 1:
         raise ValueError(f"batch: expected >= 1, got {batch}")
-    kwargs = {}
-    if scene.cfg.sim.impl == "warp":
-        kwargs = dict(naconmax=n * scene.cfg.sim.contacts_per_world, njmax=scene.cfg.sim.constraints_per_world)
+    if scene.cfg.sim.impl == "jax":  # the same state for every episode: copies of one
+        one = _initial_one(scene)
+        if batch is None:
+            return one
+        return jax.tree.map(lambda x: jnp.asarray(np.broadcast_to(np.asarray(x), (n, *x.shape))), one)
+    # warp: the contact buffer is sized for the whole batch (naconmax)
+    kwargs = dict(naconmax=n * scene.cfg.sim.contacts_per_world, njmax=scene.cfg.sim.constraints_per_world)
 
-    def one(_):
+    def one_w(_):
         return initial_data(scene, **kwargs)
 
     if batch is None:
-        return jax.jit(one)(0)
-    return jax.jit(jax.vmap(one))(jnp.arange(n))
+        return jax.jit(one_w)(0)
+    return jax.jit(jax.vmap(one_w))(jnp.arange(n))
 
 
 def set_object_fixed(scene: Scene, d: mjx.Data, fixed) -> mjx.Data:

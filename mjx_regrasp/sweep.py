@@ -121,6 +121,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             "spec": json.loads(json.dumps(spec.as_dict())), "points": pts, **store.provenance(),
             "processes": n_proc, "started": started, "chunks_total": len(chunks), "chunks_done": [],
             "chunk_size_resolved": chunk_size, "compile_groups": len(group_points),
+            "sim_impl": sorted({c.sim.impl for c in cfgs}),  # the backends that ran (auto resolved)
             "no_grasp": {str(i): msg for i, msg in no_grasp.items()},
         }
         manifest.setdefault("resumed", [])

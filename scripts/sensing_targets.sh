@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# Issue 12's targets on the CPU (no GPU was lent): one `mjx-regrasp episode` run per case,
-# 64 noisy episodes each (the e case fewer: 36 gait cycles), sim.impl=mujoco (C MuJoCo on all
-# cores around the batched controller: the faster CPU backend, the same statistics as MJX).
+# Issue 12's targets: one `mjx-regrasp episode` run per case, N noisy episodes each (default
+# 64, the e case N_E, default 8: 36 gait cycles) on sim.impl=IMPL (default mujoco: C MuJoCo on
+# all cores around the batched controller, the faster CPU backend, the same statistics as
+# MJX; on a GPU: IMPL=warp N=256 N_E=256, benchmarks/plans/sensing.sh).
 # Usage: bash scripts/sensing_targets.sh OUTDIR [CASE ...]   (default: every case)
 set -euo pipefail
 OUT=${1:?OUTDIR}; shift
 MJX=${MJX:-.venv/bin/mjx-regrasp}
 N=${N:-64}
+IMPL=${IMPL:-mujoco}
 POSE="--set noise.object_pos_std_m=0.001 --set noise.object_rot_std_rad=0.01"
 BIAS="--set noise.object_pos_bias_m=0.002 --set noise.object_rot_bias_rad=0.02 --set noise.joint_angle_bias_rad=0.02"
 SPEED="--set gait.move_speed_rad_s=0.1090830782496456"   # 5 deg over 80 cycles of 10 ms
@@ -30,6 +32,6 @@ for c in "${names[@]}"; do
   rm -rf "${OUT:?}/$c"
   start=$(date +%s)
   # shellcheck disable=SC2086
-  $MJX episode --out "$OUT/$c" --set sim.impl=mujoco --set episode.batch="$n" ${CASES[$c]} 2>&1 | grep -v Warning | tail -4
+  $MJX episode --out "$OUT/$c" --set sim.impl="$IMPL" --set episode.batch="$n" ${CASES[$c]} 2>&1 | grep -v Warning | tail -4
   echo "case $c: $n episodes, $(( $(date +%s) - start )) s" | tee -a "$OUT/times.txt"
 done

@@ -20,7 +20,8 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 
 @pytest.fixture(scope="session")
 def cfg():
-    return load_config()
+    """The default config on MJX-JAX (the default sim.impl, auto, is C MuJoCo on a CPU)."""
+    return load_config(overrides=["sim.impl=jax"])
 
 
 @pytest.fixture(scope="session")

@@ -4,13 +4,16 @@ visit, short phases), so behaviour is checked at a fraction of the compile and r
 from mjx_regrasp.config import merge_overrides
 from mjx_regrasp.sweep_spec import parse_sweep
 
+# the default sim.impl is "auto" (C MuJoCo on a CPU): tests of MJX pin its backend
+MJX_JAX = "sim.impl=jax"
+
 # one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`)
-TINY = ["gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
+TINY = [MJX_JAX, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
         "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
 TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
 
 # a notebook-sized episode: one visit with a longer move and exploration (150 cycles)
-SHORT = ["episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
+SHORT = [MJX_JAX, "episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
          "gait.relax_cycles=20", "gait.move_cycles=30", "explore.max_cycles=40", "gait.regrip_cycles=20"]
 
 # the paper's bounds and what a held, rotated episode must show (tests of whole episodes)

@@ -11,7 +11,7 @@ def test_hold_job_prints_summary_and_writes_results(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["hold", *SMALL, "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "grasp-and-hold: 2 episodes" in text and "dropped 0/2" in text
+    assert "grasp-and-hold: 2 episodes, impl=jax" in text and "dropped 0/2" in text  # auto: MJX here
     for f in ("th", "ff", "mf", "rf"):
         assert f in text
     result = json.loads((out / "hold.json").read_text())
@@ -25,6 +25,11 @@ def test_bad_key_exits_2_and_writes_nothing(tmp_path, capsys):
     assert main(["hold", "--set", "object.radius=0.02", "--out", str(out)]) == 2
     assert "unknown key object.radius" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_hold_on_c_mujoco_is_refused(capsys):
+    assert main(["hold", "--set", "sim.impl=mujoco"]) == 2
+    assert "hold: sim.impl 'mujoco' has no grasp-and-hold rollout" in capsys.readouterr().err
 
 
 def test_out_of_range_noise_exits_2(capsys):

@@ -1,8 +1,9 @@
+import importlib.util
 import math
 
 import pytest
 
-from mjx_regrasp.config import Config, ConfigError, config_from_dict, load_config, parse_override, to_dict
+from mjx_regrasp.config import Config, ConfigError, config_from_dict, fastest_impl, load_config, parse_override, to_dict
 
 
 def test_defaults_are_the_papers():
@@ -13,7 +14,27 @@ def test_defaults_are_the_papers():
     assert cfg.noise.contact_pos_std_m == pytest.approx(0.003)  # 0.3 cm
     assert cfg.noise.force_std_n == pytest.approx(0.1)
     assert cfg.noise.object_pos_std_m == 0.0
-    assert cfg.sim.impl == "jax"
+    assert cfg.sim.impl == "mujoco"  # auto, on this CPU: C MuJoCo on all host cores
+
+
+def test_auto_impl_is_the_fastest_backend_present(monkeypatch):
+    """auto resolves on load (manifests name the backend that ran); a GPU gets warp where
+    warp-lang is installed, jax without it; a sweep that draws model fields gets jax there."""
+    import jax
+
+    from mjx_regrasp import sweep_spec
+
+    assert jax.default_backend() == "cpu" and fastest_impl() == "mujoco"
+    assert load_config(overrides=["sim.impl=auto"]).sim.impl == "mujoco"
+    assert load_config(overrides=["sim.impl=jax"]).sim.impl == "jax"  # an explicit choice stays
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert fastest_impl() == ("warp" if importlib.util.find_spec("warp") else "jax")
+    monkeypatch.setattr(sweep_spec, "fastest_impl", lambda: "warp")
+    rnd = {"object.friction": {"low": 0.5, "high": 1.0}}
+    assert sweep_spec.parse_sweep({"randomize": rnd}).base["sim"]["impl"] == "jax"
+    assert "sim" not in sweep_spec.parse_sweep({}).base  # nothing drawn: auto stays auto
+    explicit = sweep_spec.parse_sweep({"randomize": rnd, "base": {"sim": {"impl": "warp"}}})
+    assert explicit.base["sim"]["impl"] == "warp"  # the user's choice, refused later with a clear error
 
 
 def test_toml_file_and_dotted_overrides(tmp_path):
@@ -52,7 +73,7 @@ def test_ints_are_accepted_for_floats():
         ("gait.order=[]", "gait.order: expected at least one finger"),
         ("noise.force_std_n=-0.1", "noise.force_std_n: expected >= 0.0"),
         ("noise.contact_pos_std_m=nan", "noise.contact_pos_std_m: expected a finite number"),
-        ("sim.impl='cuda'", "sim.impl: expected one of ['jax', 'warp', 'mujoco']"),
+        ("sim.impl='cuda'", "sim.impl: expected one of ['auto', 'jax', 'warp', 'mujoco']"),
         ("sim.substeps=2.5", "sim.substeps: expected an integer"),
         ("hold.batch=0", "hold.batch: expected >= 1"),
         ("grasp.azimuth_rad=[1.0, 2.0]", "grasp.azimuth_rad: expected [] or 4 values"),

@@ -15,7 +15,7 @@ from mjx_regrasp.config import load_config
 def test_model_stack_batches_only_the_differing_fields(scene):
     """Stacked variants: each built model carries its own object fields, the rest is the
     template; each episode's initial data equals that variant's own reset."""
-    other = scene_mod.make_scene(load_config(overrides=["object.half_extents_m=[0.026, 0.026, 0.026]",
+    other = scene_mod.make_scene(load_config(overrides=["sim.impl=jax", "object.half_extents_m=[0.026, 0.026, 0.026]",
                                                         "object.mass_kg=0.1", "object.friction=0.8"]))
     stack = models.stack_models([scene, other])
     geom = scene.mj_model.geom(scene_mod.OBJECT_GEOM).id

@@ -43,7 +43,7 @@ def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
     noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
     round with the object, scripts/gait_drift.py.)"""
-    cfg = load_config(overrides=[f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    cfg = load_config(overrides=["sim.impl=jax", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
     sc = scene_mod.make_scene(cfg)
     final, _ = mujoco_driver.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
     m = metrics(final, cfg)

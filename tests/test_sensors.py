@@ -160,7 +160,7 @@ def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state):
     """30 Hz against 100 Hz control, 3 cycles of latency: a frame is captured in cycles
     0, 4, 7, 10, ... (t * 0.01 s * 30 crosses an integer) and delivered 3 cycles later;
     between deliveries the observation repeats the last frame."""
-    cfg = load_config(overrides=["noise.vision_latency_cycles=3"])
+    cfg = load_config(overrides=["sim.impl=jax", "noise.vision_latency_cycles=3"])
     sc = dataclasses.replace(scene, cfg=cfg)
     noise = section_from_config(NoiseConfig(object_pos_std_m=0.001, vision_rate_hz=30.0))
     step = jax.jit(lambda s, k, t: sensors.observe(sc, s, mjx_state, k, noise, t))

@@ -59,6 +59,7 @@ def test_store_layout_and_manifest(reference_run):
     assert len(episodes) == 6 and set(episodes["point"]) == {0, 1}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["chunks_total"] == 3 and len(manifest["chunks_done"]) == 3 and "finished" in manifest
+    assert manifest["sim_impl"] == ["jax"]  # the tiny preset pins MJX-JAX
     for k in ("package_version", "jax", "mujoco", "device", "started", "git_commit"):
         assert k in manifest
     summary = pd.read_csv(out / "summary.csv")
