@@ -19,12 +19,15 @@ still need code of their own on top, and the package would gain a dependency for
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import tomllib
 import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import jax
 
 FINGERS = ("th", "ff", "mf", "rf")  # the paper's T, F, M, R
 
@@ -134,10 +137,6 @@ def fastest_impl() -> str:
     benchmarks/README.md and docs/results.md: warp 3.6x jax on an H100; C MuJoCo 8x MJX-JAX
     on a 2-core CPU). It asks JAX for its default backend, which starts JAX: a run of several
     processes calls runtime.init_distributed before it loads a config (the CLI does)."""
-    import importlib.util
-
-    import jax
-
     if jax.default_backend() == "cpu":
         return "mujoco"
     return "warp" if importlib.util.find_spec("warp") is not None else "jax"

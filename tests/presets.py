@@ -23,8 +23,14 @@ ROTATION_TOL_RAD = 0.00873  # 0.5 deg: achieved vs commanded 4 x 5 deg
 FORCE_RMS_MAX_N = 0.2  # planned vs true normal force of the passive fingers
 
 
+# the same on C MuJoCo (the CPU default): sweep machinery that does not depend on the
+# physics backend is tested here, at a fraction of an MJX compile (the controller alone)
+TINY_C_BASE = merge_overrides(TINY_BASE, ["sim.impl=mujoco"])
+
+
 def tiny_spec(**kw):
-    """The tests' reference sweep: TINY episodes, 2 kp_pos points x 3 episodes, chunks of 2."""
-    d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
+    """The tests' reference sweep: TINY episodes on C MuJoCo, 2 kp_pos points x 3 episodes,
+    chunks of 2 (`base=TINY_BASE` for MJX-JAX)."""
+    d = {"name": "t", "base": TINY_C_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
          "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
     return parse_sweep(d | kw)

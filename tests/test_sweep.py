@@ -59,7 +59,7 @@ def test_store_layout_and_manifest(reference_run):
     assert len(episodes) == 6 and set(episodes["point"]) == {0, 1}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["chunks_total"] == 3 and len(manifest["chunks_done"]) == 3 and "finished" in manifest
-    assert manifest["sim_impl"] == ["jax"]  # the tiny preset pins MJX-JAX
+    assert manifest["sim_impl"] == ["mujoco"]  # tiny_spec's C MuJoCo
     for k in ("package_version", "jax", "mujoco", "device", "started", "git_commit"):
         assert k in manifest
     summary = pd.read_csv(out / "summary.csv")
@@ -124,15 +124,16 @@ def test_sigkill_then_resume(tmp_path, reference_run):
 
 
 def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, reference_run):
-    """object.* axes are batched (stacked mjx.Model leaves, each episode its own grasp) and
-    explore.eta is traced: one compile group. The default point equals the plain sweep's
-    kp_pos = 0.8 point (same config, other code path) to the chunk tolerances; another radius
-    or eta changes the episodes (identical inputs in one vmap would give identical lanes)."""
+    """MJX-JAX: object.* axes are batched (stacked mjx.Model leaves, each episode its own
+    grasp) and explore.eta is traced: one compile group. The default point equals the
+    reference sweep's kp_pos = 0.8 point (same config; other code path and backend: C MuJoCo)
+    to the chunk tolerances; another radius or eta changes the episodes (identical inputs in
+    one vmap would give identical lanes)."""
     ref, _ = reference_run
     grid = [{"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
             {"key": "explore.eta", "values": [5e-5, 1e-3]}]
     out = tmp_path / "store"
-    sweep.run_sweep(_spec(grid=grid, chunk_size=12), out, progress=False)
+    sweep.run_sweep(_spec(base=TINY_BASE, grid=grid, chunk_size=12), out, progress=False)
     assert json.loads((out / "manifest.json").read_text())["compile_groups"] == 1
     got = pd.read_parquet(out / "episodes.parquet")
     default = got[got["point"] == 0].drop(columns=["object.half_extents_m", "explore.eta"]).reset_index(drop=True)
@@ -144,12 +145,12 @@ def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_pat
 
 
 def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, reference_run):
-    """XLA_FLAGS=--xla_force_host_platform_device_count=2: the chunk's episode axis is split
-    over a 2-device mesh. Same episodes and flags; values within the chunk-size tolerances
-    (each device runs a smaller float32 batch)."""
+    """XLA_FLAGS=--xla_force_host_platform_device_count=2: MJX-JAX's chunk episode axis is
+    split over a 2-device mesh. Same episodes and flags as the reference; values within the
+    chunk-size tolerances (each device runs a smaller float32 batch)."""
     ref, _ = reference_run
     f = tmp_path / "s.toml"
-    f.write_text(tomli_w.dumps(_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
+    f.write_text(tomli_w.dumps(_spec(base=TINY_BASE).as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
@@ -170,8 +171,9 @@ def _free_port() -> int:
 def test_two_processes_share_one_store_and_agree_with_one(tmp_path, reference_run):
     """The multi-host command line, as two local processes (jax.distributed over Gloo) with
     one shared --out: process 0 alone creates and writes the store, each process computes
-    its half of every chunk; the episodes equal a one-process run within the float32
-    tolerances (each process runs a smaller batch)."""
+    its half of every chunk (on C MuJoCo: the split and the gather do not depend on the
+    backend; the sharding over devices is the test above); the episodes equal a one-process
+    run within the float32 tolerances (each process runs a smaller batch)."""
     ref, _ = reference_run
     f = tmp_path / "s.toml"
     f.write_text(tomli_w.dumps(_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
@@ -188,12 +190,12 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, reference_ru
     _assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
 
 
-@pytest.mark.parametrize("impl", ["mujoco", "warp"])
+@pytest.mark.parametrize("impl", ["jax", "warp"])
 def test_every_backend_gives_the_same_episodes(tmp_path, reference_run, impl, request):
-    """The same sweep on C MuJoCo (sim.impl = "mujoco": float64 physics on a thread pool,
-    the same batched controller) and on MJX-Warp equals the MJX-JAX run episode by episode
-    within the float32 tolerances above (measured on the smoke sweep: C MuJoCo vs MJX-JAX
-    within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS)."""
+    """The same sweep on MJX-JAX and on MJX-Warp equals the C MuJoCo reference (sim.impl =
+    "mujoco": float64 physics on a thread pool, the same batched controller) episode by
+    episode within the float32 tolerances above (measured on the smoke sweep: C MuJoCo vs
+    MJX-JAX within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS)."""
     if impl == "warp":
         request.getfixturevalue("warp_scene")  # skips (or, in CI, fails) without warp-lang
     ref, _ = reference_run
