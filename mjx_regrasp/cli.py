@@ -18,8 +18,16 @@ import numpy as np
 import pandas as pd
 
 from . import bench, experiments, figures, rollout, scene
-from .config import (FINGERS, ConfigError, config_from_dict, fastest_impl, load_config, merge_overrides, read_toml,
-                     to_dict)
+from .config import (
+    FINGERS,
+    ConfigError,
+    config_from_dict,
+    fastest_impl,
+    load_config,
+    merge_overrides,
+    read_toml,
+    to_dict,
+)
 from .render import render_scene, replay
 from .runtime import enable_compilation_cache, init_distributed
 from .scene import ModelError
