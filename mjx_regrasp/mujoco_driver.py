@@ -42,7 +42,9 @@ class MjView(NamedTuple):
 
     @classmethod
     def stack(cls, ds: Sequence[mujoco.MjData]) -> MjView:
-        return cls(*(jnp.asarray(np.stack([getattr(d, f) for d in ds])) for f in cls._fields))
+        """numpy arrays: the jitted controller takes them in at its boundary (a jnp.asarray
+        per field cost a dispatch each, a third of a control cycle's time at batch 1)."""
+        return cls(*(np.stack([getattr(d, f) for d in ds]) for f in cls._fields))
 
 
 def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, first: jax.Array):
@@ -91,7 +93,8 @@ class BatchDriver:
         ctrl0 = jnp.asarray(np.stack([v.ctrl0 for v in variants]))
         view = MjView.stack(datas)
         s = self._init(view, jnp.asarray(episodes), params, ctrl0)
-        s, _, pending, z = self._cycle(s, view, self._placeholders(s, params), params, jnp.asarray(True))
+        s, _, pending, z = self._cycle(s, view, self._placeholders(s, params), params, np.asarray(True))
+        later = np.asarray(False)
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
         shares = np.array_split(np.arange(len(datas)), min(self.nthread, len(datas)))
         log = []
@@ -108,7 +111,7 @@ class BatchDriver:
                             mujoco.mj_step(m, d)
 
                 list(pool.map(physics, shares))
-                s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, jnp.asarray(False))
+                s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, later)
                 if with_log and t % ep.log_every == ep.log_every - 1:
                     log.append(row)
                 if on_cycle is not None and on_cycle(t, s, datas):

@@ -20,9 +20,9 @@ def test_controller_step_jit_vmap_consistency(scene, cfg, params):
     carry = jax.vmap(lambda o: ctl.init(z0, o, params))(obs)
     t = jnp.asarray(cfg.gait.fixed_cycles + cfg.gait.settle_cycles + 3)  # relaxing R
     batched = jax.jit(jax.vmap(lambda c, o: ctl.step(c, o, t, keys[0], params)))(carry, obs)
+    single = jax.jit(lambda c, o: ctl.step(c, o, t, keys[0], params))  # one compile for the three
     for i in range(3):
-        one = jax.jit(lambda c, o: ctl.step(c, o, t, keys[0], params))(jax.tree.map(lambda x, i=i: x[i], carry),
-                                                                jax.tree.map(lambda x, i=i: x[i], obs))
+        one = single(jax.tree.map(lambda x, i=i: x[i], carry), jax.tree.map(lambda x, i=i: x[i], obs))
         np.testing.assert_allclose(np.asarray(batched[1][i]), np.asarray(one[1]), atol=1e-6)
     # different noise, different commands
     assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))

@@ -74,8 +74,10 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     force noise, one finger visit at the default phase lengths: with the estimator the hand
     holds the sphere and keeps the paper's position bound (without it, the same noise dropped
     98.6 % of such episodes, issue 12). The orientation bound is NOT met reliably: measured
-    0.0085-0.015 rad over 8 episodes (docs/results.md), so the check here is twice the bound."""
-    cfg = load_config(overrides=["sim.impl=jax", "gait.max_visits=1", "noise.object_pos_std_m=0.001",
+    0.0085-0.015 rad over 8 episodes (docs/results.md), so the check here is twice the bound.
+    On C MuJoCo (the CPU default; the estimator and controller are the same program, and
+    MJX's closed loop is tested above)."""
+    cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=1", "noise.object_pos_std_m=0.001",
                                  "noise.object_rot_std_rad=0.01"])
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
     assert not m["dropped"].any()
