@@ -10,10 +10,13 @@ from mjx_regrasp.config import load_config
 
 def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results():
     """A notebook changing a gain keeps the compiled program; the reused program computes
-    exactly what a fresh compile for that gain computes."""
+    exactly what a fresh compile for that gain computes. On C MuJoCo, a notebook's default
+    on a CPU (runtime's cache does not depend on the backend; the MJX programs' reuse is
+    test_sweep's one-compile and resume tests)."""
     programs = {}
-    m_a, _, _ = experiments.run_batch(load_config(overrides=SHORT), programs=programs)
-    soft = load_config(overrides=SHORT + ["controller.kp_pos=0.4"])
+    short = SHORT + ["sim.impl=mujoco"]
+    m_a, _, _ = experiments.run_batch(load_config(overrides=short), programs=programs)
+    soft = load_config(overrides=short + ["controller.kp_pos=0.4"])
     m_b, _, _ = experiments.run_batch(soft, programs=programs)
     assert len(programs) == 1
     m_fresh, _, _ = experiments.run_batch(soft)
