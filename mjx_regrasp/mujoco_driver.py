@@ -47,13 +47,24 @@ class MjView(NamedTuple):
         return cls(*(np.stack([getattr(d, f) for d in ds]) for f in cls._fields))
 
 
+def _strong(tree):
+    """The same arrays without weak types: the loop feeds each call's outputs to the next,
+    and a weak-typed leaf of init's state or of the placeholders against a strong one of
+    the cycle's outputs (or back) compiled the cycle program twice (5.8 s each, 2-core CPU)."""
+    return jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), tree)
+
+
+def _init(ep: Episode, view: MjView, episode, params: Params, ctrl0):
+    return _strong(ep.init(view, episode, params, ctrl0))
+
+
 def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, first: jax.Array):
     """Score the physics state that the last targets led to (not before the first cycle),
     then this cycle's targets: one compiled program for the whole loop."""
     scored, row = ep.finish(s, view, pending)
     s = jax.tree.map(lambda a, b: jnp.where(first, a, b), s, scored)
     dec, z = ep.control(s, params)
-    return s, row, dec, z
+    return _strong(s), row, _strong(dec), z
 
 
 class BatchDriver:
@@ -64,7 +75,7 @@ class BatchDriver:
         self.ep = ep
         self.scenes = list(scenes)
         self.nthread = max(1, nthread or os.cpu_count() or 1)
-        self._init = jax.jit(jax.vmap(ep.init))
+        self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)))
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
                                        in_axes=(0, 0, 0, 0, None)))
         self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
