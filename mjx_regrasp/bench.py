@@ -110,6 +110,9 @@ def bench_mjx(cfg: Config, mode: str, batch: int, repeats: int = 1) -> dict:
         pb = params_mod.broadcast(p, batch)
         first, run = _timed(lambda: runtime.execute(prog, idx, pb, [0] * batch), repeats)
         return _row(mode, cfg.sim.impl, batch, cfg, prog.episode, first, run)
+    if cfg.sim.impl == "mujoco":
+        raise ConfigError(f"bench: mode {mode!r} needs an MJX impl (jax or warp); C MuJoCo's open loop is "
+                          "mode mujoco_rollout, its closed loop mode closed_loop")
     sc = scene_mod.make_scene(cfg)
     ep = Episode(sc, cfg)
     d0 = scene_mod.reset(sc, batch)

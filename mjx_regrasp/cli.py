@@ -244,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     bp = sub.add_parser("bench", help="closed loop vs physics ceiling throughput; writes a results file")
     common(bp)
     bp.add_argument("--mode", nargs="+", default=["closed_loop", "ceiling"], choices=bench.MODES)
-    bp.add_argument("--impl", nargs="+", default=["jax"], choices=["jax", "warp"])
+    bp.add_argument("--impl", nargs="+", default=["jax"], choices=["jax", "warp", "mujoco"],
+                    help="mujoco: C MuJoCo around the batched controller (modes closed_loop and logged)")
     bp.add_argument("--batch", nargs="+", type=int, default=[8], help="episodes per call, 1 to 65536")
     bp.add_argument("--repeats", type=int, default=1, help="timed calls after the compiling one (best kept)")
     bp.add_argument("--out", default="benchmarks/results", help="folder for <device>-<date>.json")

@@ -33,6 +33,14 @@ def test_every_mode_writes_a_row_with_the_promised_fields(rows):
         assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
 
 
+def test_the_c_mujoco_closed_loop_is_measured_and_its_missing_modes_are_named():
+    cfg = load_config(overrides=TINY)
+    (row,) = bench.run_bench(cfg, ["closed_loop"], ["mujoco"], [2], progress=lambda _: None)
+    assert ROW_KEYS <= set(row) and (row["mode"], row["impl"]) == ("closed_loop", "mujoco") and row["steps_per_s"] > 0
+    with pytest.raises(ConfigError, match="mode 'ceiling' needs an MJX impl"):
+        bench.run_bench(cfg, ["ceiling"], ["mujoco"], [2])
+
+
 def test_bad_requests_are_named():
     with pytest.raises(ConfigError, match="unknown mode 'fast'"):
         bench.run_bench(load_config(), ["fast"], ["jax"], [2])
