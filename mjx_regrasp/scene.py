@@ -254,14 +254,18 @@ def mj_reset(scene: Scene) -> mujoco.MjData:
 def initial_data(scene: Scene, model: mjx.Model | None = None, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Data:
     """Traceable initial grasp (object welded) for `model` with its own qpos0 and ctrl0
     (defaults: the scene's); a batched model's episodes each start from their own grasp."""
-    m = scene.mj_model
     model = scene.model if model is None else model
+    return mjx.forward(model, _welded_grasp(scene, qpos0, ctrl0, **make_kwargs))
+
+
+def _welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Data:
+    """The initial grasp's state before forward: qpos, servo targets, the weld on."""
+    m = scene.mj_model
     qpos0 = jnp.asarray(scene.qpos0 if qpos0 is None else qpos0)
     ctrl0 = jnp.asarray(scene.ctrl0 if ctrl0 is None else ctrl0)
     d = mjx.make_data(m, impl=scene.cfg.sim.impl, **make_kwargs)
     ctrl = jnp.zeros(m.nu, qpos0.dtype).at[scene.index.actuators].set(ctrl0)
-    d = d.replace(qpos=qpos0, ctrl=ctrl, eq_active=d.eq_active.at[scene.index.hold_weld].set(True))
-    return mjx.forward(model, d)
+    return d.replace(qpos=qpos0, ctrl=ctrl, eq_active=d.eq_active.at[scene.index.hold_weld].set(True))
 
 
 _forward = jax.jit(mjx.forward)  # the model is an argument: scenes of one structure share the compile
@@ -270,13 +274,7 @@ _forward = jax.jit(mjx.forward)  # the model is an argument: scenes of one struc
 def _initial_one(scene: Scene) -> mjx.Data:
     """One episode's initial data (MJX-JAX), as initial_data computes it, through one jitted
     mjx.forward for all scenes (compiling it again per call cost ~11 s on a 2-core CPU)."""
-    m, ix = scene.mj_model, scene.index
-    d = mjx.make_data(m, impl="jax")
-    qpos0 = jnp.asarray(scene.qpos0)
-    ctrl = np.zeros(m.nu)
-    ctrl[ix.actuators] = scene.ctrl0
-    d = d.replace(qpos=qpos0, ctrl=jnp.asarray(ctrl, qpos0.dtype), eq_active=d.eq_active.at[ix.hold_weld].set(True))
-    return _forward(scene.model, d)
+    return _forward(scene.model, _welded_grasp(scene))
 
 
 def reset(scene: Scene, batch: int | None = None) -> mjx.Data:
