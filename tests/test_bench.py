@@ -16,29 +16,32 @@ ROW_KEYS = {"mode", "impl", "batch", "steps_per_s", "episodes_per_s", "compile_s
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory):
-    out = tmp_path_factory.mktemp("bench")
-    args = ["bench", "--mode", "closed_loop", "ceiling", "mujoco_rollout", "--batch", "2", "--out", str(out)]
-    for o in TINY:
-        args += ["--set", o]
-    assert main(args) == 0
-    (path,) = out.glob("*.json")
-    return json.loads(path.read_text())["rows"]
+    """The command line: the closed loop on C MuJoCo (an MJX closed loop is the sweep's own
+    program, runtime.py, compiled by the sweep tests), the MJX-JAX ceiling, C MuJoCo's
+    open loop."""
+    found = []
+    for modes, impl in ((["closed_loop", "mujoco_rollout"], "mujoco"), (["ceiling"], "jax")):
+        out = tmp_path_factory.mktemp("bench")
+        args = ["bench", "--mode", *modes, "--impl", impl, "--batch", "2", "--out", str(out)]
+        for o in TINY:
+            args += ["--set", o]
+        assert main(args) == 0
+        (path,) = out.glob("*.json")
+        found += json.loads(path.read_text())["rows"]
+    return found
 
 
 def test_every_mode_writes_a_row_with_the_promised_fields(rows):
-    assert [(r["mode"], r["impl"]) for r in rows] == [("closed_loop", "jax"), ("ceiling", "jax"),
-                                                      ("mujoco_rollout", "mujoco")]
+    assert [(r["mode"], r["impl"]) for r in rows] == [("closed_loop", "mujoco"), ("mujoco_rollout", "mujoco"),
+                                                      ("ceiling", "jax")]
     for r in rows:
         assert ROW_KEYS <= set(r) and r["steps_per_s"] > 0 and r["batch"] == 2
         assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
 
 
-def test_the_c_mujoco_closed_loop_is_measured_and_its_missing_modes_are_named():
-    cfg = load_config(overrides=TINY)
-    (row,) = bench.run_bench(cfg, ["closed_loop"], ["mujoco"], [2], progress=lambda _: None)
-    assert ROW_KEYS <= set(row) and (row["mode"], row["impl"]) == ("closed_loop", "mujoco") and row["steps_per_s"] > 0
+def test_modes_that_need_mjx_are_named_on_c_mujoco():
     with pytest.raises(ConfigError, match="mode 'ceiling' needs an MJX impl"):
-        bench.run_bench(cfg, ["ceiling"], ["mujoco"], [2])
+        bench.run_bench(load_config(overrides=TINY), ["ceiling"], ["mujoco"], [2])
 
 
 def test_bad_requests_are_named():
