@@ -23,6 +23,7 @@ from .config import (
     ConfigError,
     config_from_dict,
     fastest_impl,
+    leaves_impl_auto,
     load_config,
     merge_overrides,
     read_toml,
@@ -40,8 +41,9 @@ def _hold(args) -> int:
     """The grasp-and-hold check is an MJX rollout (rollout.py): sim.impl auto means jax on a
     CPU here (C MuJoCo has no such rollout; asked for explicitly it is refused)."""
     raw = merge_overrides({} if args.config is None else read_toml(args.config), args.set)
-    auto = raw.get("sim", {}).get("impl", "auto") == "auto"
-    cfg = load_config(args.config, [*args.set, *(["sim.impl=jax"] if auto and fastest_impl() == "mujoco" else [])])
+    if leaves_impl_auto(raw) and fastest_impl() == "mujoco":
+        raw = merge_overrides(raw, ["sim.impl=jax"])
+    cfg = config_from_dict(raw)
     if cfg.sim.impl == "mujoco":
         raise ConfigError("hold: sim.impl 'mujoco' has no grasp-and-hold rollout; use 'jax' or 'warp' "
                           "(the episode and sweep commands run on C MuJoCo)")

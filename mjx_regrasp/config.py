@@ -131,6 +131,14 @@ class SimConfig(_Section):
         return self.timestep_s * self.substeps
 
 
+def leaves_impl_auto(data: Mapping[str, Any]) -> bool:
+    """Whether a raw config dict (a file with its overrides, or a sweep's base) leaves
+    sim.impl to auto: commands that cannot run on what auto picks choose for it. A malformed
+    [sim] counts as auto here; building the config names the error."""
+    sim = data.get("sim", {})
+    return not isinstance(sim, Mapping) or sim.get("impl", "auto") == "auto"
+
+
 def fastest_impl() -> str:
     """What `sim.impl = "auto"` runs on: MJX-Warp on a GPU where warp-lang is installed, MJX-JAX
     on a GPU without it, C MuJoCo on all host cores without a GPU (measured in

@@ -52,7 +52,16 @@ from typing import Any
 import numpy as np
 
 from . import randomize
-from .config import ConfigError, config_from_dict, fastest_impl, is_traced, merge_overrides, read_toml, sections
+from .config import (
+    ConfigError,
+    config_from_dict,
+    fastest_impl,
+    is_traced,
+    leaves_impl_auto,
+    merge_overrides,
+    read_toml,
+    sections,
+)
 
 MODEL_SECTIONS = ("object", "grasp")
 MODEL_BATCHED_IMPLS = ("jax", "mujoco")  # warp: one model per compiled program
@@ -189,8 +198,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     if len(set(keys)) != len(keys):
         raise ConfigError(f"an axis key appears twice: {keys}")
     drawn = randomize.parse(data.get("randomize", {}))
-    if drawn and "sim.impl" not in keys and base.get("sim", {}).get("impl", "auto") == "auto" \
-            and fastest_impl() == "warp":  # auto: the fastest backend that draws model fields
+    if drawn and "sim.impl" not in keys and leaves_impl_auto(base) and fastest_impl() == "warp":
+        # auto: the fastest backend that draws model fields
         base = merge_overrides(base, ["sim.impl=jax"])
     return SweepSpec(
         name=str(data.get("name", "sweep")), base=base, grid=tuple(grid), random_axes=tuple(raxes),
