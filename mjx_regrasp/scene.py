@@ -268,13 +268,16 @@ def _welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Da
     return d.replace(qpos=qpos0, ctrl=ctrl, eq_active=d.eq_active.at[scene.index.hold_weld].set(True))
 
 
-_forward = jax.jit(mjx.forward)  # the model is an argument: scenes of one structure share the compile
+# MJX-JAX's mjx.forward, jitted once with the model as an argument: every caller (reset, the
+# tests) shares its compile for scenes of one structure (a fresh jax.jit(mjx.forward) compiles
+# again: ~8 s on a 2-core CPU)
+forward = jax.jit(mjx.forward)
 
 
 def _initial_one(scene: Scene) -> mjx.Data:
     """One episode's initial data (MJX-JAX), as initial_data computes it, through one jitted
     mjx.forward for all scenes (compiling it again per call cost ~11 s on a 2-core CPU)."""
-    return _forward(scene.model, _welded_grasp(scene))
+    return forward(scene.model, _welded_grasp(scene))
 
 
 def reset(scene: Scene, batch: int | None = None) -> mjx.Data:

@@ -44,11 +44,6 @@ def scene64(cfg):
 
 
 @pytest.fixture(scope="session")
-def step_fn(scene):
-    return jax.jit(lambda d, z: scene_mod.step(scene, d, z))
-
-
-@pytest.fixture(scope="session")
 def programs():
     """Compiled episode programs shared by every test of the session (runtime.program's cache)."""
     return {}
@@ -71,3 +66,18 @@ def mjx_batch(cfg, programs):
 
     m, log, _ = experiments.run_batch(cfg, 2, programs=programs)
     return m, log
+
+
+@pytest.fixture(scope="session")
+def sweep_reference(tmp_path_factory, programs):
+    """The tests' reference sweep (presets.tiny_spec, C MuJoCo) run once: (episodes, store
+    folder). The store tests resume it, re-chunk it, kill it; the backend tests rerun it on
+    MJX. Nothing may write into its folder."""
+    import pandas as pd
+    from presets import tiny_spec
+
+    from mjx_regrasp import sweep
+
+    out = tmp_path_factory.mktemp("ref") / "store"
+    sweep.run_sweep(tiny_spec(), out, progress=False, programs=programs)
+    return pd.read_parquet(out / "episodes.parquet"), out

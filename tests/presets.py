@@ -1,6 +1,8 @@
 """Tiny-episode presets shared by the tests: the same programs as full episodes (one finger
 visit, short phases), so behaviour is checked at a fraction of the compile and run time."""
 
+import numpy as np
+
 from mjx_regrasp.config import merge_overrides
 from mjx_regrasp.sweep_spec import parse_sweep
 
@@ -34,3 +36,28 @@ def tiny_spec(**kw):
     d = {"name": "t", "base": TINY_C_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
          "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
     return parse_sweep(d | kw)
+
+
+# Different vmap batch sizes reorder float32 sums in the contact solve and the dynamics
+# amplifies that (measured: 2.5e-3 rad in the achieved rotation, i.e. 3 % of one 5 deg step, and
+# 0.02 N in one episode's force-error RMS, for another chunk size and for a 2-device mesh alike).
+# Per-episode values are therefore equal only to these tolerances in float32. Tolerances by unit:
+# stability_branch_fraction counts exploring cycles below a threshold: where phi_s grazes it,
+# float32 rounding moves the crossing by a few cycles (measured 2 of a tiny episode's 20 at
+# 241ef4e; 5 of 20 in one episode at 8ba6305, where the one-device reference differs from the
+# 2-device, 2-process, C MuJoCo and warp runs, which agree with each other)
+CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2, "branch_fraction": 0.3}
+CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
+
+
+def assert_equivalent(got, ref):
+    """Same episodes; flags and counts equal, values within the float32 tolerances above."""
+    for c in ref.columns:
+        if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
+            assert (got[c] == ref[c]).all(), c
+        else:
+            atol = next((v for k, v in CHUNK_ATOL.items() if c.endswith(k)), None)
+            if atol is None:
+                np.testing.assert_allclose(got[c], ref[c], rtol=CHUNK_RTOL_OTHER, atol=0.05, err_msg=c)
+            else:
+                np.testing.assert_allclose(got[c], ref[c], atol=atol, err_msg=c)

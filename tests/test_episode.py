@@ -1,14 +1,16 @@
 """The controller closed with MJX physics: episodes hold the sphere through a whole gait
-cycle with the paper's noise and meet the paper's error bounds."""
+cycle with the paper's noise and meet the paper's error bounds; C MuJoCo driven by the same
+controller reaches the same outcome."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
 
-from mjx_regrasp import experiments, gait
+from mjx_regrasp import experiments, gait, mujoco_driver
 from mjx_regrasp.config import load_config
-from mjx_regrasp.episode import rotation_about_x
+from mjx_regrasp.episode import Episode, metrics, rotation_about_x
 from mjx_regrasp.spatial import quat_from_rotvec, quat_mul
 
 
@@ -26,6 +28,20 @@ def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
     resid = log["measured_force_n"] - log["true_force_n"]
     on = log["in_contact"]
     assert 0.07 < resid[on].std() < 0.13
+
+
+def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
+    """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
+    sequential loop reach the MJX episode's outcome."""
+    m_mjx, _ = mjx_batch
+    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0, params)
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
+                                                               abs=ROTATION_TOL_RAD)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
+    assert int(m["regrasps_completed"]) == 4
 
 
 def test_exploring_finger_keeps_the_touch_force(cfg, mjx_batch):

@@ -1,29 +1,15 @@
 """The same controller functions driving C MuJoCo (mujoco.mj_step) in a sequential loop:
-the cross-check of the MJX episodes, and the multi-cycle regrasping beyond the paper."""
+the multi-cycle regrasping beyond the paper. The cross-check of the MJX episodes by this
+driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
 
 import numpy as np
-import pytest
-from presets import ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
+from presets import POSITION_BOUND_M
 
 from mjx_regrasp import mujoco_driver
 from mjx_regrasp import params as params_mod
 from mjx_regrasp import scene as scene_mod
 from mjx_regrasp.config import load_config
 from mjx_regrasp.episode import Episode, metrics
-
-
-def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
-    """The same controller functions driving mujoco.mj_step in a sequential loop."""
-    m_mjx, _ = mjx_batch
-    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0, params)
-    m = metrics(final, cfg)
-    assert not bool(m["dropped"]) and not bool(m["diverged"])
-    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
-                                                               abs=ROTATION_TOL_RAD)
-    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
-    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
-    assert int(m["regrasps_completed"]) == 4
-
 
 MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
 

@@ -37,10 +37,24 @@ def held_state(scene):
     return md
 
 
+STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "eq_active", "qacc_warmstart", "time")
+
+
+def _put_state(d, md):
+    """MJX data `d` (from scene.reset, batched or not) with C MuJoCo's state `md` put in."""
+    return d.replace(**{k: jnp.broadcast_to(jnp.asarray(getattr(md, k), getattr(d, k).dtype), getattr(d, k).shape)
+                        for k in STATE_FIELDS})
+
+
+def _mjx_at(scene, md):
+    """The MJX-JAX state at `md` through the shared jitted forward (mjx.put_data's data has
+    other array types, which would compile forward once more)."""
+    return scene_mod.forward(scene.model, _put_state(scene_mod.reset(scene), md))
+
+
 @pytest.fixture(scope="module")
 def mjx_state(scene, held_state):
-    d = mjx.put_data(scene.mj_model, held_state)
-    return jax.jit(mjx.forward)(scene.model, d)
+    return _mjx_at(scene, held_state)
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +110,7 @@ def free_state(scene, held_state):
     md.qpos[:] = held_state.qpos
     md.qpos[scene.index.object_qpos[2]] -= 0.1
     mujoco.mj_forward(scene.mj_model, md)
-    return jax.jit(mjx.forward)(scene.model, mjx.put_data(scene.mj_model, md))
+    return _mjx_at(scene, md)
 
 
 def test_no_contact_without_noise_reads_zero(free_state, observe_fn):
@@ -213,13 +227,10 @@ def test_both_backends_read_the_same(scene, warp_scene):
     md = scene_mod.mj_reset(scene)
     for _ in range(200):
         mujoco.mj_step(scene.mj_model, md)
-    readings = []
-    for sc in (scene, warp_scene):
-        d = scene_mod.reset(sc, 1)
-        d = d.replace(qpos=jnp.asarray(md.qpos)[None], qvel=jnp.asarray(md.qvel)[None])
-        d = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(sc.model, d)
-        readings.append(jax.vmap(lambda dd, sc=sc: read(sc, dd, jax.random.PRNGKey(0), NO_NOISE))(d))
-    jx, wp = readings
+    jx = read(scene, _mjx_at(scene, md), jax.random.PRNGKey(0), NO_NOISE)
+    d = _put_state(scene_mod.reset(warp_scene, 1), md)  # warp runs batched
+    d = jax.jit(jax.vmap(mjx.forward, in_axes=(None, 0)))(warp_scene.model, d)
+    wp = jax.tree.map(lambda x: x[0], jax.vmap(lambda dd: read(warp_scene, dd, jax.random.PRNGKey(0), NO_NOISE))(d))
     np.testing.assert_array_equal(np.asarray(jx.in_contact), np.asarray(wp.in_contact))
     np.testing.assert_allclose(np.asarray(jx.normal_force_n), np.asarray(wp.normal_force_n), atol=0.02)
     np.testing.assert_allclose(np.asarray(jx.contact_pos_m), np.asarray(wp.contact_pos_m), atol=1e-5)
