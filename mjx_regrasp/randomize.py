@@ -14,9 +14,16 @@ each episode's row (`randomize.<key>`); `sweep.finalize` bins success against th
 
 Mass: body_mass and body_inertia (scaled by the mass ratio: the same shape, the same density
 profile). MuJoCo's compile-time body_invweight0 / dof_invweight0, which only scale the
-constraint regularisation, stay those of the nominal mass. The object's size is not
-randomised per episode: a new size needs a new grasp (grasp synthesis on the host); sweep it
-as a grid axis instead.
+constraint regularisation, stay those of the nominal mass.
+
+Size: "object.scale" = { low = 0.9, high = 1.1 } multiplies every half extent of the point's
+object by the drawn factor (the shape's proportions kept, the mass as configured or drawn).
+A new size needs its own grasp, so each episode becomes its own model variant: the sweep
+synthesises a grasp per drawn size on the host before it runs (grasp_synthesis, 0.1-7 s
+each on a 2-core CPU), stacks the variants' model fields (MJX-JAX: one compiled program for
+all sizes) or steps each episode's own MjModel (C MuJoCo); an episode whose size has no
+grasp is a counted no-grasp row with its drawn values. The egg's mesh is compiled into the
+program, so its size is swept as a grid axis instead.
 """
 
 from __future__ import annotations
@@ -30,9 +37,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from .config import ConfigError, config_from_dict
+from .config import Config, ConfigError, config_from_dict, to_dict
 
-KEYS = ("object.friction", "object.mass_kg")
+SCALE = "object.scale"  # a factor on the object's half extents (not a config key)
+MODEL_KEYS = ("object.friction", "object.mass_kg")  # edits of one model's fields (apply_mj/apply_mjx)
+KEYS = (*MODEL_KEYS, SCALE)
 SALT = 2**30 + 17  # far from the cycle indices the episode folds into its own key
 
 
@@ -61,12 +70,16 @@ def parse(table) -> tuple[Axis, ...]:
             raise ConfigError(f"randomize.{key}: expected numbers low < high, got {lo!r}, {hi!r}")
         if not isinstance(log, bool) or (log and lo <= 0):
             raise ConfigError(f"randomize.{key}: log must be true or false, and log sampling needs low > 0")
-        section, name = key.split(".")
-        for v in (lo, hi):  # the config's own range check, with its message
-            try:
-                config_from_dict({section: {name: float(v)}})
-            except ConfigError as e:
-                raise ConfigError(f"randomize.{key}: {e}") from None
+        if key == SCALE:  # each point's scaled sizes are checked against the config (scaled_config)
+            if lo <= 0:
+                raise ConfigError(f"randomize.{key}: expected a factor low > 0, got {lo!r}")
+        else:
+            section, name = key.split(".")
+            for v in (lo, hi):  # the config's own range check, with its message
+                try:
+                    config_from_dict({section: {name: float(v)}})
+                except ConfigError as e:
+                    raise ConfigError(f"randomize.{key}: {e}") from None
         axes.append(Axis(key, float(lo), float(hi), log))
     return tuple(axes)
 
@@ -93,8 +106,39 @@ def _uniforms(seed, episodes, n_axes: int):
     return jax.vmap(one)(episodes)
 
 
+def model_axes(axes: tuple[Axis, ...]) -> tuple[Axis, ...]:
+    """The axes that edit one model's fields (all but the size, which makes its own model)."""
+    return tuple(a for a in axes if a.key in MODEL_KEYS)
+
+
+def scale_column(axes: tuple[Axis, ...]) -> int | None:
+    """Where the drawn size factor is among the axes, or None."""
+    keys = [a.key for a in axes]
+    return keys.index(SCALE) if SCALE in keys else None
+
+
+def scaled_config(cfg: Config, factor: float, where: str) -> Config:
+    """cfg with the object's half extents times `factor`, validated as a config (`where`
+    names the episode in the error)."""
+    if cfg.object.shape == "egg":
+        raise ConfigError(f"randomize.{SCALE}: the egg's mesh is compiled into the program; sweep "
+                          "object.half_extents_m as a grid axis instead")
+    data = to_dict(cfg)
+    data["object"]["half_extents_m"] = [float(h) * float(factor) for h in cfg.object.half_extents_m]
+    try:
+        return config_from_dict(data)
+    except ConfigError as e:
+        raise ConfigError(f"randomize.{SCALE} = {factor:.4g} ({where}): {e}") from None
+
+
+def _check_model_axes(axes) -> None:
+    if any(a.key not in MODEL_KEYS for a in axes):
+        raise ValueError(f"model edits take {MODEL_KEYS} only (the size makes its own model): pass model_axes(axes)")
+
+
 def apply_mjx(model, axes: tuple[Axis, ...], values, geom: int, body: int):
     """This episode's mjx.Model with the drawn values (traceable: `values` (len(axes),))."""
+    _check_model_axes(axes)
     for j, a in enumerate(axes):
         v = values[j]
         if a.key == "object.friction":
@@ -108,6 +152,7 @@ def apply_mjx(model, axes: tuple[Axis, ...], values, geom: int, body: int):
 
 def apply_mj(m: mujoco.MjModel, axes: tuple[Axis, ...], values, geom: int, body: int) -> mujoco.MjModel:
     """A copy of the C MuJoCo model with the drawn values (the same edits as apply_mjx)."""
+    _check_model_axes(axes)
     if not axes:
         return m
     m = copy.copy(m)

@@ -36,8 +36,8 @@ from .sweep_spec import (
 )
 
 
-def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs,
-                       no_grasp: dict) -> tuple[dict, int, list[bool]]:
+def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs, no_grasp: dict,
+                       skip_pairs=frozenset()) -> tuple[dict, int, list[bool]]:
     """Process 0 alone reads and prepares the store; every process gets the same plan
     (chunk size, which chunks are done). A refusal on process 0 stops every process."""
     leader, multi = jax.process_index() == 0, jax.process_count() > 1
@@ -47,7 +47,7 @@ def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs,
             manifest = store.prepare_dir(out, resume, spec.as_dict())
             backend, n_dev = jax.default_backend(), jax.local_device_count() * jax.process_count()
             chunk_size = resolve_chunk_size(spec, manifest, backend, n_dev)
-            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp))
+            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=skip_pairs)
             done = [(out / "chunks" / c.name).is_file() for c in chunks]
         except ConfigError as e:
             error = e
@@ -71,14 +71,51 @@ def _gather_parts(tree, n: int, part: int):
     return jax.tree.map(lambda a: np.asarray(a).reshape(-1, *a.shape[2:])[:n], gathered)
 
 
-def _episode_rows(spec: SweepSpec, pts, cfgs, axis_keys, pairs, **columns) -> pd.DataFrame:
+def _episode_rows(spec: SweepSpec, pts, cfgs, axis_keys, pairs, episode_cfgs=None, **columns) -> pd.DataFrame:
     """The identifying columns of (point, episode) rows: point, episode, seed, the object's
-    size across, the point's axis values; then `columns`."""
+    size across (the episode's own with a drawn object.scale), the point's axis values; then
+    `columns`."""
+    obj = [(cfgs[p] if episode_cfgs is None else episode_cfgs[(p, e)]).object for p, e in pairs]
     df = pd.DataFrame({"point": [p for p, _ in pairs], "episode": [e for _, e in pairs], "seed": spec.seed,
-                       "object_extent_m": [objects.extent_m(cfgs[p].object) for p, _ in pairs], **columns})
+                       "object_extent_m": [objects.extent_m(o) for o in obj], **columns})
     for k in axis_keys:
         df[k] = [pts[p][k] for p, _ in pairs]
     return df
+
+
+def episode_configs(spec: SweepSpec, cfgs: list) -> dict[tuple[int, int], object] | None:
+    """With a drawn `object.scale` ([randomize]) every episode has its own object: its
+    config by (point, episode), the size drawn from the episode's key (randomize.draw, the
+    same value the episode's row stores). None without one."""
+    j = randomize.scale_column(spec.randomize)
+    if j is None:
+        return None
+    factors = randomize.draw(spec.randomize, spec.seed, range(spec.episodes_per_point))[:, j]
+    return {(p, e): randomize.scaled_config(cfg, factors[e], f"point {p}, episode {e}")
+            for p, cfg in enumerate(cfgs) for e in range(spec.episodes_per_point)}
+
+
+def episode_grasp_errors(episode_cfgs: dict | None, skip_points) -> dict[tuple[int, int], str]:
+    """Episodes whose drawn size has no grasp (their point's nominal object has one)."""
+    out = {}
+    for (p, e), cfg in (episode_cfgs or {}).items():
+        if p in skip_points:
+            continue
+        try:
+            scene.grasp_for(cfg)
+        except GraspError as err:
+            out[(p, e)] = str(err)
+    return out
+
+
+def _episode_variants(episode_cfgs: dict, signatures: list, pairs) -> tuple[list, dict]:
+    """The model variants of a group's episodes with drawn sizes, in order of first
+    appearance, and the row of each (model signature, episode) among them (episodes of one
+    index share their drawn size, so points of one model signature share their variants)."""
+    first: dict[tuple, tuple[int, int]] = {}
+    for p, e in pairs:
+        first.setdefault((signatures[p], e), (p, e))
+    return [episode_cfgs[pe] for pe in first.values()], {k: i for i, k in enumerate(first)}
 
 
 def grasp_errors(cfgs: list) -> dict[int, str]:
@@ -110,9 +147,11 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     cfgs = [point_config(spec, p) for p in pts]  # every point validated before anything is written
     if spec.randomize and any(c.sim.impl == "warp" for c in cfgs):
         raise ConfigError("[randomize] draws model fields per episode: it needs sim.impl 'jax' or 'mujoco', not 'warp'")
+    ep_cfgs = episode_configs(spec, cfgs)  # drawn sizes: every episode its own object (or None)
     no_grasp = grasp_errors(cfgs)
-    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp)
-    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp))
+    no_grasp_eps = episode_grasp_errors(ep_cfgs, set(no_grasp))
+    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp, set(no_grasp_eps))
+    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=set(no_grasp_eps))
     done = {c.name for c, d in zip(chunks, done_flags) if d}
     started = store.now()
     if leader:
@@ -123,6 +162,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             "chunk_size_resolved": chunk_size, "compile_groups": len(group_points),
             "sim_impl": sorted({c.sim.impl for c in cfgs}),  # the backends that ran (auto resolved)
             "no_grasp": {str(i): msg for i, msg in no_grasp.items()},
+            "no_grasp_episodes": {f"{p}:{e}": msg for (p, e), msg in no_grasp_eps.items()},  # drawn sizes
         }
         manifest.setdefault("resumed", [])
         if resume:
@@ -136,6 +176,15 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
                                dropped=False, diverged=False, no_grasp=True, meets_bounds=False, grasp_error=msg)
             store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}.parquet",
                                lambda p, df=df: df.to_parquet(p, index=False))
+        for i in sorted({p for p, _ in no_grasp_eps}):  # drawn sizes without a grasp, with their draws
+            pairs = [pe for pe in no_grasp_eps if pe[0] == i]
+            df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, dropped=False, diverged=False,
+                               no_grasp=True, meets_bounds=False, grasp_error=[no_grasp_eps[pe] for pe in pairs])
+            for col, v in zip(randomize.columns(spec.randomize),
+                              randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]).T):
+                df[col] = v
+            store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}_drawn.parquet",
+                               lambda p, df=df: df.to_parquet(p, index=False))
     todo = [c for c in chunks if c.name not in done]
     total = sum(len(c.episodes) for c in chunks)
     bar = tqdm(total=total, initial=total - sum(len(c.episodes) for c in todo), unit="ep",
@@ -146,12 +195,18 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     padded = runtime.padded_size(part)
     point_params = params_mod.stack([params_mod.from_config(c) for c in cfgs])  # leading axis: points
     signatures = [model_signature(p) for p in pts]
+    model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (the size makes its own model)
+    model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
     group_progs: dict[int, tuple[runtime.Program, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in group_progs:
-            variants, rows = group_variants(pts, cfgs, group_points[g])
-            group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=spec.randomize), rows)
+            if ep_cfgs is None:
+                variants, rows = group_variants(pts, cfgs, group_points[g])
+            else:  # every episode's own size: the variants of all the group's episodes
+                variants, rows = _episode_variants(ep_cfgs, signatures,
+                                                   [pe for c in chunks if c.group == g for pe in c.episodes])
+            group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=model_axes), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
         # this process's share of the chunk; a process with no real rows pads with the last one
@@ -161,15 +216,16 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         # each episode's drawn values (from its key alone), drawn once for the whole chunk
         drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]) if spec.randomize else None
         acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[signatures[p]] for p, _ in mine],
-                                 randomized=None if drawn is None else drawn[share])
+                                 [rows[signatures[p]] if ep_cfgs is None else rows[(signatures[p], e)]
+                                  for p, e in mine],
+                                 randomized=None if not model_axes else drawn[share][:, model_cols])
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
             acc = _gather_parts(acc, len(pairs), part)
         if not leader:  # only the first process writes the store
             continue
         m = metrics(acc, prog.cfg)
-        df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, no_grasp=False)
+        df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, no_grasp=False)
         if spec.randomize:  # each episode's drawn values, with its row
             for col, v in zip(randomize.columns(spec.randomize), drawn.T):
                 df[col] = v

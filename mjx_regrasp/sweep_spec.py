@@ -28,8 +28,10 @@ Any other key (gait, sim, episode; explore.max_cycles, estimator, filter) change
 compiled program: points are grouped by those values, one compile per group. With
 sim.impl = "warp" model keys are grouped as well.
 
-Domain randomisation (`[randomize]`, randomize.py): the object's friction and mass drawn per
-episode from its key within every point, applied as that episode's model fields.
+Domain randomisation (`[randomize]`, randomize.py): the object's friction, mass and size
+(`object.scale`, a factor on its half extents) drawn per episode from its key within every
+point, applied as that episode's model fields (friction, mass) or its own model variant with
+its own grasp (size).
 
 Keys: every episode e of every point uses fold_in(PRNGKey(seed), e) with the file's `seed`
 (it becomes every point's episode.seed, so episode.seed may not be set in base or an axis):
@@ -310,11 +312,13 @@ def structure_key(cfg) -> tuple:
 
 
 def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None, chunk_size: int | None = None,
-                skip=frozenset()) -> tuple[list[list[int]], list[Chunk]]:
+                skip=frozenset(), skip_pairs=frozenset()) -> tuple[list[list[int]], list[Chunk]]:
     """Deterministic chunking: points grouped by static signature and object structure,
     episodes in order. `cfgs` (the points' configs) tell which points run on warp (model keys
     not batched) and what each object's structure is; `chunk_size` overrides the spec's
-    (needed when it is "auto"); points in `skip` (no grasp: sweep.run_sweep) get no chunks."""
+    (needed when it is "auto"); points in `skip` and (point, episode) pairs in `skip_pairs`
+    (no grasp, for the point's object or the episode's drawn size: sweep.run_sweep) get no
+    chunks."""
     size = chunk_size if chunk_size is not None else spec.chunk_size
     if not isinstance(size, int):
         raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
@@ -328,7 +332,7 @@ def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None, chunk_size: int | N
     group_points = list(groups.values())
     chunks = []
     for g, idx in enumerate(group_points):
-        pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point)]
+        pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point) if (pi, e) not in skip_pairs]
         for c in range(0, len(pairs), size):
             chunks.append(Chunk(g, c // size, tuple(pairs[c : c + size])))
     return group_points, chunks

@@ -1,6 +1,9 @@
 """Domain randomisation (randomize.py, a sweep file's [randomize]): per-episode draws from the
-episode key, the same model edits on MJX and C MuJoCo, and a sweep whose drawn friction
-really reaches the physics (a slippery object drops) on both backends."""
+episode key, the same model edits on MJX and C MuJoCo, a sweep whose drawn friction really
+reaches the physics (a slippery object drops) on both backends, and drawn sizes (each
+episode its own object and grasp)."""
+
+import json
 
 import numpy as np
 import pandas as pd
@@ -10,6 +13,7 @@ from presets import TINY_BASE
 
 from mjx_regrasp import randomize, scene, sweep
 from mjx_regrasp.config import ConfigError, load_config, merge_overrides
+from mjx_regrasp.grasp_synthesis import GraspError
 from mjx_regrasp.sweep_spec import parse_sweep
 
 AXES = randomize.parse({"object.friction": {"low": 0.6, "high": 1.4},
@@ -77,3 +81,59 @@ def test_warp_refuses_randomize(tmp_path):
     with pytest.raises(ConfigError, match="needs sim.impl 'jax' or 'mujoco'"):
         sweep.run_sweep(spec, tmp_path / "w", progress=False)
     assert not (tmp_path / "w").exists()
+
+
+NO_GRASP_ABOVE_M = 0.0251  # the test's stand-in for grasp synthesis failing (a real miss takes 8-15 s)
+
+
+def test_a_drawn_size_gives_each_episode_its_own_object_and_grasp(tmp_path, monkeypatch):
+    """object.scale: every episode's half extents times its drawn factor, each with its own
+    grasp (C MuJoCo: each episode's own MjModel; MJX-JAX stacks the same variants, the
+    batched-model program of tests/test_sweep_backends.py); an episode whose drawn size has
+    no grasp is a counted no-grasp row with its draws, and the others run. Seed 0 draws
+    1.0064, 0.9880, 0.9954 (x 5 cm); grasp synthesis is made to fail above 5.02 cm."""
+    real = scene.grasp_for
+
+    def grasp_for(cfg, path=None):
+        if cfg.object.half_extents_m[0] > NO_GRASP_ABOVE_M:
+            raise GraspError(f"no grasp above {NO_GRASP_ABOVE_M} m (test)")
+        return real(cfg, path)
+
+    monkeypatch.setattr(scene, "grasp_for", grasp_for)
+    base = merge_overrides(TINY_BASE, ["sim.impl='mujoco'"])
+    spec = parse_sweep({"name": "s", "base": base, "episodes_per_point": 3, "seed": 0, "chunk_size": 2,
+                        "grid": [{"key": "controller.kp_pos", "values": [0.8]}],
+                        "randomize": {"object.scale": {"low": 0.98, "high": 1.04}}})
+    out = sweep.run_sweep(spec, tmp_path / "s", progress=False)
+    e = pd.read_parquet(out / "episodes.parquet")
+    scale = randomize.draw(spec.randomize, 0, [0, 1, 2])[:, 0]
+    np.testing.assert_allclose(e["randomize.object.scale"], scale)
+    np.testing.assert_allclose(e["object_extent_m"], 0.05 * scale)
+    assert list(e["no_grasp"]) == [True, False, False]
+    assert not e["dropped"].any() and (e.loc[1:, "rotation_achieved_rad"] > 0.08).all()
+    assert e.loc[1, "force_error_rms_n"] != e.loc[2, "force_error_rms_n"]  # two objects, two episodes
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["no_grasp_episodes"] == {"0:0": f"no grasp above {NO_GRASP_ABOVE_M} m (test)"}
+    binned = pd.read_csv(out / "summary_randomized.csv")
+    assert set(binned["randomized"]) == {"object.scale"} and binned["n"].sum() == 3
+
+
+@pytest.mark.parametrize("table, fragment", [
+    ({"object.scale": {"low": 0.0, "high": 1.1}}, "factor low > 0"),
+    ({"object.scale": {"low": 2.1, "high": 2.5}}, r"object.half_extents_m"),
+])
+def test_bad_size_draws_name_the_key(tmp_path, table, fragment):
+    spec_of = lambda shape: parse_sweep({  # noqa: E731
+        "name": "s", "base": merge_overrides(TINY_BASE, ["sim.impl='mujoco'", f"object.shape='{shape}'"]),
+        "episodes_per_point": 1, "randomize": table})
+    with pytest.raises(ConfigError, match=fragment):
+        sweep.run_sweep(spec_of("sphere"), tmp_path / "s", progress=False)
+    assert not (tmp_path / "s").exists()
+
+
+def test_the_eggs_size_is_not_drawn(tmp_path):
+    spec = parse_sweep({"name": "s", "base": merge_overrides(TINY_BASE, ["sim.impl='mujoco'", "object.shape='egg'"]),
+                        "episodes_per_point": 1, "randomize": {"object.scale": {"low": 0.9, "high": 1.1}}})
+    with pytest.raises(ConfigError, match="egg's mesh"):
+        sweep.run_sweep(spec, tmp_path / "s", progress=False)
+    assert not (tmp_path / "s").exists()
