@@ -103,10 +103,11 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
     one shared --out: process 0 alone creates and writes the store, each process computes
     its half of every chunk (on C MuJoCo: the split and the gather do not depend on the
     backend; the sharding over devices is the test above); the episodes equal a one-process
-    run within the float32 tolerances (each process runs a smaller batch)."""
+    run within the float32 tolerances. Chunks of 4: each process's half is the reference's
+    chunk of 2, so both find the reference's compiled programs in the persistent cache."""
     ref, _ = sweep_reference
     f = tmp_path / "s.toml"
-    f.write_text(tomli_w.dumps(tiny_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
+    f.write_text(tomli_w.dumps(tiny_spec(chunk_size=4).as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
     port = _free_port()
     cmd = [sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress",
