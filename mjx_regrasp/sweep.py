@@ -254,7 +254,9 @@ def finalize(out: Path, axis_keys: list[str]) -> None:
     if episodes.duplicated(["point", "episode"]).any():
         raise RuntimeError(f"{out}: duplicated episodes in the chunk files")
     store.write_atomic(out / "episodes.parquet", lambda p: episodes.to_parquet(p, index=False))
-    summary = stats.summarize(episodes, by=["point"], carry=[*axis_keys, "object_extent_m"])
+    # the object's size labels its point, unless it was drawn per episode: then it is summarised
+    drawn_size = episodes.groupby("point")["object_extent_m"].nunique().max() > 1
+    summary = stats.summarize(episodes, by=["point"], carry=[*axis_keys] + ([] if drawn_size else ["object_extent_m"]))
     store.write_atomic(out / "summary.parquet", lambda p: summary.to_parquet(p, index=False))
     store.write_atomic(out / "summary.csv", lambda p: summary.to_csv(p, index=False))
     drawn = [c for c in episodes.columns if c.startswith(stats.RANDOMIZED_PREFIX)]

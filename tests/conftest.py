@@ -17,6 +17,17 @@ enable_compilation_cache()
 
 HAS_WARP = importlib.util.find_spec("warp") is not None
 
+# pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules to
+# its workers in collection order: the slowest (MJX compiles; `--durations=0` on the 2-core
+# machine, 2026-12-15: 210, 137, 85, 85, 78, 61 s) go first, so the workers end together
+SLOWEST_FIRST = ("test_sweep_backends.py", "test_sweep.py", "test_scene.py", "test_randomize.py", "test_episode.py",
+                 "test_rollout.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
 
 @pytest.fixture(scope="session")
 def cfg():

@@ -116,6 +116,9 @@ def test_a_drawn_size_gives_each_episode_its_own_object_and_grasp(tmp_path, monk
     assert manifest["no_grasp_episodes"] == {"0:0": f"no grasp above {NO_GRASP_ABOVE_M} m (test)"}
     binned = pd.read_csv(out / "summary_randomized.csv")
     assert set(binned["randomized"]) == {"object.scale"} and binned["n"].sum() == 3
+    summary = pd.read_csv(out / "summary.csv")  # the drawn sizes are summarised, not one episode's label
+    assert "object_extent_m" not in summary and summary.loc[0, "object_extent_m_mean"] == pytest.approx(
+        e.loc[1:, "object_extent_m"].mean())
 
 
 @pytest.mark.parametrize("table, fragment", [
