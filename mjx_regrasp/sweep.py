@@ -27,7 +27,7 @@ from .episode import metrics
 from .grasp_synthesis import GraspError
 from .sweep_spec import (
     SweepSpec,
-    group_variants,
+    distinct_variants,
     model_signature,
     plan_chunks,
     point_config,
@@ -108,14 +108,11 @@ def episode_grasp_errors(episode_cfgs: dict | None, skip_points) -> dict[tuple[i
     return out
 
 
-def _episode_variants(episode_cfgs: dict, signatures: list, pairs) -> tuple[list, dict]:
-    """The model variants of a group's episodes with drawn sizes, in order of first
-    appearance, and the row of each (model signature, episode) among them (episodes of one
-    index share their drawn size, so points of one model signature share their variants)."""
-    first: dict[tuple, tuple[int, int]] = {}
-    for p, e in pairs:
-        first.setdefault((signatures[p], e), (p, e))
-    return [episode_cfgs[pe] for pe in first.values()], {k: i for i, k in enumerate(first)}
+def _with_draws(df: pd.DataFrame, spec: SweepSpec, drawn: np.ndarray) -> pd.DataFrame:
+    """The rows with their episodes' drawn values (`drawn` (rows, axes), randomize.draw)."""
+    for col, v in zip(randomize.columns(spec.randomize), drawn.T):
+        df[col] = v
+    return df
 
 
 def grasp_errors(cfgs: list) -> dict[int, str]:
@@ -180,9 +177,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             pairs = [pe for pe in no_grasp_eps if pe[0] == i]
             df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, dropped=False, diverged=False,
                                no_grasp=True, meets_bounds=False, grasp_error=[no_grasp_eps[pe] for pe in pairs])
-            for col, v in zip(randomize.columns(spec.randomize),
-                              randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]).T):
-                df[col] = v
+            df = _with_draws(df, spec, randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]))
             store.write_atomic(out / "chunks" / f"nograsp_p{i:05d}_drawn.parquet",
                                lambda p, df=df: df.to_parquet(p, index=False))
     todo = [c for c in chunks if c.name not in done]
@@ -195,17 +190,21 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     padded = runtime.padded_size(part)
     point_params = params_mod.stack([params_mod.from_config(c) for c in cfgs])  # leading axis: points
     signatures = [model_signature(p) for p in pts]
+
+    def variant_key(p: int, e: int):  # a model variant per point's object, or per episode with drawn sizes
+        return signatures[p] if ep_cfgs is None else (signatures[p], e)
+
+    def variant_cfg(p: int, e: int):
+        return cfgs[p] if ep_cfgs is None else ep_cfgs[(p, e)]
+
     model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (the size makes its own model)
     model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
     group_progs: dict[int, tuple[runtime.Program, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in group_progs:
-            if ep_cfgs is None:
-                variants, rows = group_variants(pts, cfgs, group_points[g])
-            else:  # every episode's own size: the variants of all the group's episodes
-                variants, rows = _episode_variants(ep_cfgs, signatures,
-                                                   [pe for c in chunks if c.group == g for pe in c.episodes])
+            variants, rows = distinct_variants((variant_key(p, e), variant_cfg(p, e))
+                                               for c in chunks if c.group == g for p, e in c.episodes)
             group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=model_axes), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
@@ -216,8 +215,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         # each episode's drawn values (from its key alone), drawn once for the whole chunk
         drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]) if spec.randomize else None
         acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[signatures[p]] if ep_cfgs is None else rows[(signatures[p], e)]
-                                  for p, e in mine],
+                                 [rows[variant_key(p, e)] for p, e in mine],
                                  randomized=None if not model_axes else drawn[share][:, model_cols])
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
@@ -227,8 +225,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         m = metrics(acc, prog.cfg)
         df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, no_grasp=False)
         if spec.randomize:  # each episode's drawn values, with its row
-            for col, v in zip(randomize.columns(spec.randomize), drawn.T):
-                df[col] = v
+            df = _with_draws(df, spec, drawn)
         for k, v in m.items():
             df[k] = np.asarray(v)
         store.write_atomic(out / "chunks" / chunk.name, lambda p, df=df: df.to_parquet(p, index=False))

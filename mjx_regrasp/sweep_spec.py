@@ -269,13 +269,19 @@ def model_signature(point: dict[str, Any]) -> tuple:
     return _signature(point, lambda k: k.split(".")[0] in MODEL_SECTIONS)
 
 
+def distinct_variants(items) -> tuple[list, dict]:
+    """(variant key, config) pairs -> the distinct variants' configs in order of first
+    appearance, and each key's row among them."""
+    first: dict = {}
+    for key, cfg in items:
+        first.setdefault(key, cfg)
+    return list(first.values()), {key: i for i, key in enumerate(first)}
+
+
 def group_variants(pts: list[dict], cfgs: list, point_ids: list[int]) -> tuple[list, dict[tuple, int]]:
     """A compile group's distinct model variants (object/grasp values) in order of first
     appearance, as configs, and each model signature's row among them."""
-    first: dict[tuple, int] = {}
-    for p in point_ids:
-        first.setdefault(model_signature(pts[p]), p)
-    return [cfgs[p] for p in first.values()], {sig: i for i, sig in enumerate(first)}
+    return distinct_variants((model_signature(pts[p]), cfgs[p]) for p in point_ids)
 
 
 @dataclasses.dataclass(frozen=True)
