@@ -81,6 +81,16 @@ class PoseTargets(NamedTuple):
     dp_m: jax.Array  # (4, 3) eq. 1 displacements
 
 
+def _when(pred: jax.Array, fn, *args):
+    """fn(*args) where `pred`, else zeros of its shapes. The gait phase is a function of the
+    unbatched cycle index, so under vmap this stays a real branch and skips the work (a
+    jnp.where would compute both sides)."""
+    def zeros(*a):
+        return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(fn, *a))
+
+    return jax.lax.cond(pred, fn, zeros, *args)
+
+
 def _blend_plans(p3: ForcePlan, p4: ForcePlan, s) -> ForcePlan:
     d = unit((1.0 - s) * p3.direction + s * p4.direction)
     return ForcePlan(direction=d, magnitude_n=(1.0 - s) * p3.magnitude_n + s * p4.magnitude_n,
@@ -95,6 +105,12 @@ class Controller:
         self.cfg = cfg
         self.kin = kin
         self.schedule = gait.schedule(cfg)
+        self.log_every = cfg.episode.log_every
+
+    def logged_cycle(self, t: jax.Array) -> jax.Array:
+        """The cycles whose ControlInfo the episode log keeps (the last of each block of
+        log_every, and the padded tail at t = total - 1)."""
+        return (t % self.log_every == self.log_every - 1) | (t >= self.schedule.total - 1)
 
     def init(self, z0: jax.Array, obs: Observation, params: Params) -> ControllerCarry:
         ex = exploration.init(self.cfg.explore, params.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
@@ -114,7 +130,10 @@ class Controller:
         if self.cfg.estimator.enabled:  # the filter's reference, corrected by every later frame
             c = c._replace(ref_pos_m=es.ref_pos_m, ref_quat=es.ref_quat)
         pose = self.pose_targets(c, obj_pos, obj_quat, ph, est)
-        q = self.quality(hand, est, ph, c.phi_s_ref, params)
+        # the grasp quality feeds Algorithm 1 (EXPLORE), the phi_s reference (FIXED) and the
+        # log; on other cycles it would be computed and thrown away
+        needs_quality = fixed | (ph.phase == gait.EXPLORE) | self.logged_cycle(t)
+        q = _when(needs_quality, lambda h, e, r: self.quality(h, e, ph, r, params), hand, est, c.phi_s_ref)
         phi_s_ref = jnp.where(fixed, q.phi_s_sets, c.phi_s_ref)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
         release = c.release
@@ -123,9 +142,14 @@ class Controller:
         if self.cfg.gait.reposition:
             release = reposition.remember(release, fixed, hand.centres, obj_pos)
             returning = (jnp.arange(len(FINGERS)) == ph.active) & (ph.phase == gait.RETURN)
-            commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, local.z))
-            dx_return = reposition.step(self.cfg.gait, self.schedule, self.cfg.sim.control_dt_s, ph, commanded,
-                                        obj_pos, obj_quat, release, obs.in_contact, hand.centres)
+
+            def return_path(z, pos, quat, mem, touching, centres):
+                commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, z))
+                return reposition.step(self.cfg.gait, self.schedule, self.cfg.sim.control_dt_s, ph, commanded,
+                                       pos, quat, mem, touching, centres)
+
+            dx_return = _when(ph.phase == gait.RETURN, return_path, local.z, obj_pos, obj_quat, release,
+                              obs.in_contact, hand.centres)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning)
         carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,
@@ -205,13 +229,19 @@ class Controller:
         where the hierarchy changes branch); the slide step (3,), m."""
         a = jnp.maximum(ph.active, 0)
         exploring = ph.phase == gait.EXPLORE
-        branch = q.stability_branch.astype(jnp.int32)
-        fresh = exploration.init(self.cfg.explore, xp, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), q.phi,
-                                 est.point_m[a], branch)
-        ex0 = jax.tree.map(lambda f, o: jnp.where(exploring & (ph.tau == 0), f, o), fresh, ex)
-        ex1, velocity = exploration.step(self.cfg.explore, xp, ex0, q.phi, est.point_m[a], est.normal[a], branch)
-        ex_new = jax.tree.map(lambda n, o: jnp.where(exploring, n, o), ex1, ex)
-        return ex_new, jnp.where(exploring, velocity * self.cfg.sim.control_dt_s, 0.0)
+
+        def explore_step(ex, phi, point, normal, branch):
+            fresh = exploration.init(self.cfg.explore, xp, jax.random.fold_in(key, jnp.maximum(ph.visit, 0)), phi,
+                                     point, branch)
+            ex0 = jax.tree.map(lambda f, o: jnp.where(ph.tau == 0, f, o), fresh, ex)
+            ex1, velocity = exploration.step(self.cfg.explore, xp, ex0, phi, point, normal, branch)
+            return ex1, velocity * self.cfg.sim.control_dt_s
+
+        def hold(ex, *_):
+            return ex, jnp.zeros(3, est.point_m.dtype)
+
+        return jax.lax.cond(exploring, explore_step, hold, ex, q.phi, est.point_m[a], est.normal[a],
+                            q.stability_branch.astype(jnp.int32))
 
     def compose(self, ph: gait.GaitPhase, dp: jax.Array, slide: jax.Array, returning: jax.Array,
                 dx_return: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -216,12 +216,14 @@ def step(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, obs: Obser
     """One control cycle: while `holding` (the fixture holds the object) calibrate; else
     predict by the odometry `points` (4, 3) of the `valid` (4,) fingers (passive and in
     contact), push the prediction into the history and fuse vision."""
-    held = calibrate(cfg, p, s, obs)
-    s = predict(cfg, p, s, points, valid)
-    s = s._replace(hist_pos_m=jnp.concatenate([s.pos_m[None], s.hist_pos_m[:-1]]),
-                   hist_quat=jnp.concatenate([s.quat[None], s.hist_quat[:-1]]))
-    s = correct(p, s, obs.object_pos_m, obs.object_quat, obs.vision_fresh)
-    return jax.tree.map(lambda a, b: jnp.where(holding, a, b), held, s)
+    def moving(s):
+        s = predict(cfg, p, s, points, valid)
+        s = s._replace(hist_pos_m=jnp.concatenate([s.pos_m[None], s.hist_pos_m[:-1]]),
+                       hist_quat=jnp.concatenate([s.quat[None], s.hist_quat[:-1]]))
+        return correct(p, s, obs.object_pos_m, obs.object_quat, obs.vision_fresh)
+
+    # the gait phase is unbatched under vmap: a real branch, one side computed
+    return jax.lax.cond(holding, lambda s: calibrate(cfg, p, s, obs), moving, s)
 
 
 def pose_error(pos_true, quat_true, pos_est, quat_est) -> tuple[jax.Array, jax.Array]:

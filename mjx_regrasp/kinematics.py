@@ -3,7 +3,8 @@
 Built once from the hand-only MJCF (`hand_model.from_mj_model`) and then pure JAX (this
 module does not import mujoco):
 fingertip forward kinematics from measured joint angles, contact-point position
-Jacobians per finger, and a damped-least-squares IK step in actuator coordinates.
+Jacobians per finger (analytic: each hinge's axis x (point - anchor), from the same pass of
+the forward kinematics), and a damped-least-squares IK step in actuator coordinates.
 
 Fingers are padded to a common chain of `MAX_CHAIN` joints so that all four are
 computed as one batched array (thumb: 5 joints; fingers: J4, J3, J2, J1 and one pad).
@@ -73,8 +74,10 @@ def _chain_angles(kin: HandKinematics, q: jax.Array) -> jax.Array:
     return jnp.concatenate([q, jnp.zeros((1,), q.dtype)])[kin.joint_index]  # (4, C)
 
 
-def distal_frames(kin: HandKinematics, q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Rotation (4, 3, 3) and origin (4, 3) of each distal body in the palm frame."""
+def _chains(kin: HandKinematics, q: jax.Array):
+    """Forward kinematics of the four chains: distal rotation (4, 3, 3) and origin (4, 3),
+    and every hinge's axis and anchor (4, C, 3), all in the palm frame (the Jacobians'
+    columns: a zero axis for padding)."""
     angles = _chain_angles(kin, q)
 
     def link(carry, x):
@@ -82,15 +85,22 @@ def distal_frames(kin: HandKinematics, q: jax.Array) -> tuple[jax.Array, jax.Arr
         p, rb, a, jp, th = x
         t = t + r @ p  # body origin, in the parent's frame
         r = r @ rb
+        axis, anchor = r @ a, t + r @ jp  # the hinge in the palm frame (unmoved by its own angle)
         rj = _axis_angle_to_mat(a, th)
         t = t + r @ (jp - rj @ jp)  # hinge through its anchor jp (body frame)
-        return (r @ rj, t), None
+        return (r @ rj, t), (axis, anchor)
 
     def one_finger(pos, rot, axis, jpos, ang):
-        (r, t), _ = jax.lax.scan(link, (jnp.eye(3), jnp.zeros(3)), (pos, rot, axis, jpos, ang))
-        return r, t
+        (r, t), (axes, anchors) = jax.lax.scan(link, (jnp.eye(3), jnp.zeros(3)), (pos, rot, axis, jpos, ang))
+        return r, t, axes, anchors
 
     return jax.vmap(one_finger)(kin.body_pos, kin.body_rot, kin.joint_axis, kin.joint_pos, angles)
+
+
+def distal_frames(kin: HandKinematics, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Rotation (4, 3, 3) and origin (4, 3) of each distal body in the palm frame."""
+    r, t, _, _ = _chains(kin, q)
+    return r, t
 
 
 def tip_centres(kin: HandKinematics, q: jax.Array) -> jax.Array:
@@ -112,21 +122,25 @@ class HandState(NamedTuple):
     rot: jax.Array  # (4, 3, 3) distal body orientations, palm frame
     origin: jax.Array  # (4, 3) distal body origins, palm frame, m
     centres: jax.Array  # (4, 3) fingertip sphere centres, palm frame, m
+    axes: jax.Array  # (4, C, 3) hinge axes, palm frame (zero: padding)
+    anchors: jax.Array  # (4, C, 3) hinge anchors, palm frame, m
 
 
 def hand_state(kin: HandKinematics, q: jax.Array) -> HandState:
-    r, t = distal_frames(kin, q)
-    return HandState(q=q, rot=r, origin=t, centres=t + jnp.einsum("fij,fj->fi", r, kin.tip_local))
+    r, t, axes, anchors = _chains(kin, q)
+    return HandState(q=q, rot=r, origin=t, centres=t + jnp.einsum("fij,fj->fi", r, kin.tip_local),
+                     axes=axes, anchors=anchors)
+
+
+def _chain_jacobians(hs: HandState, points: jax.Array) -> jax.Array:
+    """d point / d angle (4, 3, C) per chain slot: axis x (point - anchor), the hinge's
+    velocity field (analytic: forward-mode through the chains cost 17 passes of the FK)."""
+    return jnp.swapaxes(jnp.cross(hs.axes, points[:, None, :] - hs.anchors), -1, -2)
 
 
 def _point_jacobians(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
-    local = jnp.einsum("fji,fj->fi", hs.rot, points - hs.origin)
-
-    def pos(qq):
-        r, t = distal_frames(kin, qq)
-        return t + jnp.einsum("fij,fj->fi", r, local)
-
-    return jax.jacfwd(pos)(hs.q)
+    slots = jax.nn.one_hot(kin.joint_index, len(HAND_JOINTS) + 1, dtype=points.dtype)[..., :-1]  # (4, C, 17)
+    return jnp.einsum("fic,fcj->fij", _chain_jacobians(hs, points), slots)
 
 
 def point_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:
@@ -141,7 +155,9 @@ def point_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax
 def jacobians_at(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
     """Jacobians (4, 3, 14) in actuator coordinates of `points` (4, 3) on the distal bodies
     at the state's joint angles, masked to each finger's actuators."""
-    return (_point_jacobians(kin, hs, points) @ kin.coupling) * kin.act_mask[:, None, :]
+    coupling = jnp.concatenate([kin.coupling, jnp.zeros((1, kin.coupling.shape[1]), kin.coupling.dtype)])
+    slots = coupling[kin.joint_index] * kin.act_mask[:, None, :]  # (4, C, 14): E's row of each chain slot
+    return jnp.einsum("fic,fck->fik", _chain_jacobians(hs, points), slots)
 
 
 def actuator_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax.Array:

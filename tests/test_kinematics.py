@@ -12,7 +12,7 @@ from mjx_regrasp.config import FINGERS
 from mjx_regrasp.scene import build_hand_model
 
 POS_TOL_M = 1e-5  # float32 forward kinematics of a ~10 cm chain: ~1e-7 relative
-JAC_TOL_M = 1e-4  # per radian; float32 jacfwd through five rotations
+JAC_TOL_M = 1e-4  # per radian; float32 hinge axes and anchors after five rotations
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +73,26 @@ def test_contact_point_jacobians_match_mj_jac(hand):
             np.testing.assert_allclose(ours[i], ref, atol=JAC_TOL_M)
             other = [k for k, j in enumerate(K.HAND_JOINTS) if j not in K.FINGER_JOINTS[f]]
             assert np.all(ours[i][:, other] == 0)  # uncoupled fingers: block diagonal
+
+
+def test_analytic_jacobians_equal_differentiated_forward_kinematics(hand):
+    """The hinge velocity fields (axis x (p - anchor)) against jax.jacfwd of the chains' FK."""
+    _, kin = hand
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q = jnp.asarray(_random_q(kin, rng))
+        hs = K.hand_state(kin, q)
+        pts = hs.centres + jnp.asarray(rng.normal(size=(4, 3)) * 0.008)
+        local = jnp.einsum("fji,fj->fi", hs.rot, pts - hs.origin)
+
+        def attached(qq, local=local):
+            r, t = K.distal_frames(kin, qq)
+            return t + jnp.einsum("fij,fj->fi", r, local)
+
+        ref = np.asarray(jax.jacfwd(attached)(q))  # (4, 3, 17)
+        np.testing.assert_allclose(np.asarray(K.point_jacobians(kin, q, pts)), ref, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(K.jacobians_at(kin, hs, pts)),
+                                   (ref @ np.asarray(kin.coupling)) * np.asarray(kin.act_mask)[:, None, :], atol=1e-6)
 
 
 def test_finger_jacobian_has_that_fingers_joints_only(hand):
