@@ -45,7 +45,10 @@ class ControllerCarry(NamedTuple):
 
 
 class ControlInfo(NamedTuple):
-    """What the controller decided and believed this cycle (for logs and metrics)."""
+    """What the controller decided and believed this cycle (for logs and metrics). The
+    quality fields (phi_m, phi_s, phi, stability_branch) are computed on EXPLORE, FIXED and
+    logged cycles (`Controller.logged_cycle`), sigma_min on logged cycles; elsewhere they
+    read 0: nothing but the log would see them."""
 
     phase: gait.GaitPhase
     planned_force_n: jax.Array  # (4,)
@@ -68,7 +71,6 @@ class ControlInfo(NamedTuple):
 class Quality(NamedTuple):
     phi_m: jax.Array  # (4,)
     phi_s: jax.Array
-    sigma_min: jax.Array
     phi: jax.Array  # the objective Algorithm 1 follows for the active finger
     stability_branch: jax.Array  # () bool
     phi_s_sets: jax.Array  # (4,) raw phi_s of every three-finger set (for the reference)
@@ -134,6 +136,9 @@ class Controller:
         # log; on other cycles it would be computed and thrown away
         needs_quality = fixed | (ph.phase == gait.EXPLORE) | self.logged_cycle(t)
         q = _when(needs_quality, lambda h, e, r: self.quality(h, e, ph, r, params), hand, est, c.phi_s_ref)
+        # sigma_min (an eigendecomposition) is only logged: Fig. 6's third curve
+        sigma_min = _when(self.logged_cycle(t), grasp_quality.sigma_min, est.point_m,
+                          jnp.arange(len(FINGERS)) != ph.next_active, p.char_length_m)
         phi_s_ref = jnp.where(fixed, q.phi_s_sets, c.phi_s_ref)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
         release = c.release
@@ -156,7 +161,7 @@ class Controller:
                                 ref_quat=pose.ref_quat, phi_s_ref=phi_s_ref, release=release)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=pose.ref_pos_m, target_quat=pose.target_quat,
-                           phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=q.sigma_min, phi=q.phi,
+                           phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=sigma_min, phi=q.phi,
                            stability_branch=q.stability_branch, explore=ex, object_pos_m=obj_pos,
                            object_quat=obj_quat, odom_scale=es.odom_scale,
                            odom_rotvec_rad=es.odom_rotvec_rad)
@@ -205,21 +210,19 @@ class Controller:
     def quality(self, hand: K.HandState, est: local_controller.ContactEstimate, ph: gait.GaitPhase,
                 phi_s_ref: jax.Array, params: Params) -> Quality:
         """phi_m of every fingertip (at its sphere centre: a function of the measured joints
-        alone, so the 3 mm tactile noise does not enter the finite differences), phi_s and
-        sigma_min of the next passive set, and the objective for the active finger. phi_s is
+        alone, so the 3 mm tactile noise does not enter the finite differences), phi_s of the
+        next passive set, and the objective for the active finger. phi_s is
         relative to the same set's phi_s at release (`phi_s_ref`), so the threshold is a
         fraction of the initial stability whatever the grasp's size (grasp_quality.py)."""
         p, xp = params.controller, params.explore
         jac = K.jacobians_at(self.kin, hand, hand.centres)
         phi_m = jax.vmap(lambda j: grasp_quality.manipulability(j, p.char_length_m))(jac)
-        next_passive = jnp.arange(len(FINGERS)) != ph.next_active
         sets = grasp_quality.stability_of_sets(est.point_m, p.char_length_m)
         phi_s = sets[ph.next_active] / jnp.maximum(phi_s_ref[ph.next_active], 1e-30)
-        smin = grasp_quality.sigma_min(est.point_m, next_passive, p.char_length_m)
         a = jnp.maximum(ph.active, 0)
         phi = grasp_quality.objective(phi_m[a], phi_s, xp.objective, xp.stability_threshold, xp.superposition_weight)
         branch = grasp_quality.on_stability_branch(phi_s, xp.objective, xp.stability_threshold)
-        return Quality(phi_m=phi_m, phi_s=phi_s, sigma_min=smin, phi=phi, stability_branch=branch, phi_s_sets=sets)
+        return Quality(phi_m=phi_m, phi_s=phi_s, phi=phi, stability_branch=branch, phi_s_sets=sets)
 
     def explore(self, ex: exploration.ExploreState, ph: gait.GaitPhase, q: Quality,
                 est: local_controller.ContactEstimate, key: jax.Array,

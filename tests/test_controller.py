@@ -4,6 +4,7 @@ tracking noise while the fixture holds the object."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_regrasp import controller as controller_mod
 from mjx_regrasp import scene as scene_mod
@@ -60,3 +61,32 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
         _, z_next, _ = step(noisy, obs._replace(object_pos_m=o.object_pos_m + jnp.array([0.0, 3e-3, 0.0])), t,
                             jax.random.PRNGKey(0))
         assert not np.allclose(np.asarray(z_next), np.asarray(z_noisy))
+
+
+def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(scene, cfg, params):
+    """The grasp quality and sigma_min are skipped on cycles that neither explore, hold nor
+    log: the servo targets are those of a controller that computes them every cycle
+    (log_every = 1), and only the skipped fields read 0."""
+    obs = read(scene, scene_mod.reset(scene), jax.random.PRNGKey(3), params.noise)
+    z0 = jnp.asarray(scene.ctrl0)
+    every = load_config(overrides=["episode.log_every=1"])
+    out = {}
+    for name, c in (("gated", cfg), ("every", every)):
+        ctl = controller_mod.Controller(c, scene.kin)
+        step = jax.jit(lambda ca, o, t, ctl=ctl: ctl.step(ca, o, t, jax.random.PRNGKey(0), params))
+        sch = ctl.schedule
+        move = sch.fixed + sch.settle + sch.relax + 2  # the first visit's MOVE, not a logged cycle
+        explore = sch.fixed + sch.settle + sch.relax + sch.move + 2
+        assert cfg.episode.log_every > 1 and not bool(controller_mod.Controller(cfg, scene.kin).logged_cycle(move))
+        carry = ctl.init(z0, obs, params)
+        out[name] = {t: step(carry, obs, jnp.asarray(t)) for t in (move, explore)}
+    for t, (c_g, z_g, i_g) in out["gated"].items():
+        c_e, z_e, i_e = out["every"][t]
+        np.testing.assert_allclose(np.asarray(z_g), np.asarray(z_e), atol=1e-7)
+        np.testing.assert_allclose(np.asarray(c_g.local.z), np.asarray(c_e.local.z), atol=1e-7)
+        assert float(i_e.sigma_min) > 0 and float(jnp.abs(i_e.phi_m).sum()) > 0
+        if t == move:
+            assert float(i_g.sigma_min) == 0 and float(jnp.abs(i_g.phi_m).sum()) == 0
+        else:  # exploring: Algorithm 1 needs the quality, the log alone needs sigma_min
+            np.testing.assert_allclose(np.asarray(i_g.phi_m), np.asarray(i_e.phi_m), rtol=1e-6)
+            assert float(i_g.phi) == pytest.approx(float(i_e.phi), rel=1e-6) and float(i_g.sigma_min) == 0
