@@ -20,6 +20,7 @@ and `logged` - `closed_loop` what bringing the log back costs. Timings exclude c
 from __future__ import annotations
 
 import datetime
+import json
 import os
 import platform
 import resource
@@ -235,10 +236,23 @@ def results_path(out_dir: Path) -> Path:
     return Path(out_dir) / f"{device}-{datetime.date.today().isoformat()}.json"
 
 
-def write_results(rows: list[dict], cfg_overrides, out_dir: Path) -> Path:
+def write_results(rows: list[dict], cfg_overrides, out_dir: Path, run_id: str | None = None) -> Path:
+    """Write `rows` into <device>-<date>.json, keeping the rows of the day's other runs (a
+    second bench command the same day adds to the file instead of replacing it). Each row
+    carries its run's id and `--set` overrides; a later call with the same `run_id` (the
+    progress saves of one command) replaces that run's rows."""
     path = results_path(out_dir)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path, {"rows": rows, "overrides": list(cfg_overrides), "host": platform.node(),
+    run_id = datetime.datetime.now().isoformat(timespec="seconds") if run_id is None else run_id
+    kept = []
+    if path.is_file():
+        try:
+            kept = [r for r in json.loads(path.read_text()).get("rows", []) if r.get("run") != run_id]
+        except (json.JSONDecodeError, AttributeError) as e:
+            raise ConfigError(f"{path} exists but is not a bench results file ({e}); "
+                              "move it or pick another --out") from e
+    new = [{**r, "run": run_id, "overrides": list(cfg_overrides)} for r in rows]
+    write_json(path, {"rows": kept + new, "overrides": list(cfg_overrides), "host": platform.node(),
                       "python": platform.python_version(), "jax": jax.__version__, "mujoco": mujoco.__version__,
                       "cpu_count": os.cpu_count(), "commit": git_commit()})
     return path

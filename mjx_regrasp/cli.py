@@ -8,6 +8,7 @@ A bad key or value exits with code 2 and one message naming the key and what is 
 from __future__ import annotations
 
 import argparse
+import datetime
 import sys
 import time
 from pathlib import Path
@@ -196,9 +197,10 @@ def _bench(args) -> int:
     cfg = load_config(args.config, args.set)
     enable_compilation_cache()
     print(f"bench on {jax.devices()[0].device_kind} ({jax.default_backend()}), {len(jax.devices())} device(s)")
+    run_id = datetime.datetime.now().isoformat(timespec="seconds")
     rows = bench.run_bench(cfg, args.mode, args.impl, args.batch, args.repeats,
-                           on_rows=lambda rows: bench.write_results(rows, args.set, Path(args.out)))
-    path = bench.write_results(rows, args.set, Path(args.out))
+                           on_rows=lambda rows: bench.write_results(rows, args.set, Path(args.out), run_id))
+    path = bench.write_results(rows, args.set, Path(args.out), run_id)
     print(bench.table(rows))
     print(f"wrote {path}")
     return 0

@@ -49,3 +49,19 @@ def test_bad_requests_are_named():
         bench.run_bench(load_config(), ["fast"], ["jax"], [2])
     with pytest.raises(ConfigError, match="batches must be >= 1"):
         bench.run_bench(load_config(), ["ceiling"], ["jax"], [0])
+
+
+def test_a_second_run_the_same_day_adds_its_rows(tmp_path):
+    """Two bench commands into one --out: the day's file keeps both runs' rows, each with its
+    own overrides; one run's progress saves replace that run's rows, not the other's."""
+    row = {"mode": "ceiling", "impl": "jax", "batch": 2, "steps_per_s": 1.0}
+    bench.write_results([row], ["a=1"], tmp_path, run_id="r1")
+    bench.write_results([row], ["a=1"], tmp_path, run_id="r1")  # r1's progress save
+    bench.write_results([row, {**row, "batch": 4}], ["b=2"], tmp_path, run_id="r2")
+    (path,) = tmp_path.glob("*.json")
+    rows = json.loads(path.read_text())["rows"]
+    assert [(r["run"], r["batch"], r["overrides"]) for r in rows] == [("r1", 2, ["a=1"]), ("r2", 2, ["b=2"]),
+                                                                      ("r2", 4, ["b=2"])]
+    path.write_text("not json")
+    with pytest.raises(ConfigError, match="not a bench results file"):
+        bench.write_results([row], [], tmp_path, run_id="r3")
