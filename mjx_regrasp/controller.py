@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from . import estimation, exploration, gait, grasp_quality, local_controller, reposition
 from . import kinematics as K
 from .config import FINGERS, Config
-from .force_planner import ForcePlan, plan
+from .force_planner import ForcePlan, friction_plan, plan
 from .observation import Observation
 from .params import ExploreParams, Params
 from .spatial import quat_from_rotvec, quat_mul, unit
@@ -183,11 +183,17 @@ class Controller:
         return es, es.pos_m, es.quat
 
     def force_plan(self, est: local_controller.ContactEstimate, ph: gait.GaitPhase, params: Params) -> ForcePlan:
-        """Forces through the passive contacts' centroid; the active finger at the touch force."""
+        """Forces through the passive contacts' centroid (or, `controller.force_plan =
+        "friction"`, the three-finger sets' internal forces furthest inside the friction
+        cones); the active finger at the touch force."""
         p = params.controller
         is_active = jnp.arange(len(FINGERS)) == ph.active
         p4 = plan(est.point_m, est.normal, jnp.ones(len(FINGERS), bool), p.grip_force_n, p.touch_force_n)
-        p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
+        if self.cfg.controller.force_plan == "friction":
+            p3 = friction_plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n,
+                               p.friction_plan_min_share, p.friction_plan_sharpness)
+        else:
+            p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
         return _blend_plans(p3, p4, ph.blend)
 
     def pose_targets(self, c: ControllerCarry, obj_pos: jax.Array, obj_quat: jax.Array, ph: gait.GaitPhase,
