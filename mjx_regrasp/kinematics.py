@@ -70,8 +70,13 @@ class HandKinematics:
     act_mask: jax.Array  # (4, 14) which actuators belong to each finger
 
 
+def _per_slot(kin: HandKinematics, rows: jax.Array) -> jax.Array:
+    """rows (17, ...) indexed by hand joint -> (4, C, ...) per chain slot, zero for padding."""
+    return jnp.concatenate([rows, jnp.zeros((1, *rows.shape[1:]), rows.dtype)])[kin.joint_index]
+
+
 def _chain_angles(kin: HandKinematics, q: jax.Array) -> jax.Array:
-    return jnp.concatenate([q, jnp.zeros((1,), q.dtype)])[kin.joint_index]  # (4, C)
+    return _per_slot(kin, q)  # (4, C)
 
 
 def _chains(kin: HandKinematics, q: jax.Array):
@@ -139,7 +144,7 @@ def _chain_jacobians(hs: HandState, points: jax.Array) -> jax.Array:
 
 
 def _point_jacobians(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
-    slots = jax.nn.one_hot(kin.joint_index, len(HAND_JOINTS) + 1, dtype=points.dtype)[..., :-1]  # (4, C, 17)
+    slots = _per_slot(kin, jnp.eye(len(HAND_JOINTS), dtype=points.dtype))  # (4, C, 17)
     return jnp.einsum("fic,fcj->fij", _chain_jacobians(hs, points), slots)
 
 
@@ -155,8 +160,7 @@ def point_jacobians(kin: HandKinematics, q: jax.Array, points: jax.Array) -> jax
 def jacobians_at(kin: HandKinematics, hs: HandState, points: jax.Array) -> jax.Array:
     """Jacobians (4, 3, 14) in actuator coordinates of `points` (4, 3) on the distal bodies
     at the state's joint angles, masked to each finger's actuators."""
-    coupling = jnp.concatenate([kin.coupling, jnp.zeros((1, kin.coupling.shape[1]), kin.coupling.dtype)])
-    slots = coupling[kin.joint_index] * kin.act_mask[:, None, :]  # (4, C, 14): E's row of each chain slot
+    slots = _per_slot(kin, kin.coupling) * kin.act_mask[:, None, :]  # (4, C, 14): E's row of each chain slot
     return jnp.einsum("fic,fck->fik", _chain_jacobians(hs, points), slots)
 
 
