@@ -170,9 +170,10 @@ class ObjectConfig(_Section):
 
     def validate(self):
         hx, _, hz = self.half_extents_m
-        if self.shape == "capsule" and hz < hx:
-            raise ConfigError(f"object.half_extents_m: a capsule's half length (third, {hz}) must be at least "
-                              f"its radius (first, {hx})")
+        if self.shape == "capsule" and hz <= hx:
+            raise ConfigError(f"object.half_extents_m: a capsule's half length (third, {hz}) must be more than "
+                              f"its radius (first, {hx}): its straight part is their difference (for equal "
+                              f"values use object.shape = 'sphere')")
 
     @property
     def radius_m(self) -> float:

@@ -233,29 +233,37 @@ def turned(quat, turn_rad: float) -> np.ndarray:
     return out
 
 
-def _candidates(cfg: Config) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]], dict]:
-    """(orientation, azimuths, points, normals, closure) of every (turn, pattern) that passes
-    closure, seed-nearest first; and the best closure seen (for the error)."""
-    g = cfg.grasp
-    quats = [np.asarray(g.object_quat_palm, float) / np.linalg.norm(g.object_quat_palm)] if g.object_quat_palm \
-        else [turned(SEED_QUAT, t) for t in TURNS_RAD]
-    if g.azimuth_rad:
-        patterns = [(np.asarray(g.azimuth_rad, float), 0.0)]
-    else:
-        combos = sorted(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD),
-                        key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
-        patterns = [(pattern(s, o), e) for s, o, e in combos]
-    out, best = [], None
-    for q in quats:
-        for az, el in patterns:
-            pts, nrm = contacts(cfg, az, q, el)
-            c = closure(cfg, pts, nrm)
-            same = any(np.allclose(pts, o[2], atol=1e-7) and np.allclose(nrm, o[3], atol=1e-7) for o in out)
-            if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
-                out.append((q, az, pts, nrm, {**c, "elevation_rad": el}))
-            elif best is None or c["cone_fraction"] < best["cone_fraction"]:
-                best = c
-    return out, best
+class _Candidates:
+    """The (orientation, azimuths, points, normals, closure) of every (turn, pattern) that
+    passes closure, seed-nearest first, computed as they are asked for: the common case (the
+    seed passes) uses the first alone, and evaluating all 400 patterns up front cost 4-5 s of
+    host time per synthesis (2-core CPU). `best` is the closest miss seen so far (for the
+    error where none passes)."""
+
+    def __init__(self, cfg: Config):
+        g = cfg.grasp
+        self.cfg, self.best = cfg, None
+        self.quats = [np.asarray(g.object_quat_palm, float) / np.linalg.norm(g.object_quat_palm)] \
+            if g.object_quat_palm else [turned(SEED_QUAT, t) for t in TURNS_RAD]
+        if g.azimuth_rad:
+            self.patterns = [(np.asarray(g.azimuth_rad, float), 0.0)]
+        else:
+            combos = sorted(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD),
+                            key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
+            self.patterns = [(pattern(s, o), e) for s, o, e in combos]
+
+    def __iter__(self):
+        g, out = self.cfg.grasp, []
+        for q in self.quats:
+            for az, el in self.patterns:
+                pts, nrm = contacts(self.cfg, az, q, el)
+                c = closure(self.cfg, pts, nrm)
+                same = any(np.allclose(pts, o[2], atol=1e-7) and np.allclose(nrm, o[3], atol=1e-7) for o in out)
+                if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
+                    out.append((q, az, pts, nrm, {**c, "elevation_rad": el}))
+                    yield out[-1]
+                elif self.best is None or c["cone_fraction"] < self.best["cone_fraction"]:
+                    self.best = c
 
 
 def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, hand_qpos_adr: np.ndarray,
@@ -263,9 +271,11 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
     """The initial grasp for cfg's object (see the module docstring); raises GraspError."""
     g = cfg.grasp
     what = f"object.shape={cfg.object.shape!r}, half_extents_m={list(cfg.object.half_extents_m)}"
-    cands, best_closure = _candidates(cfg)
-    if not cands:
-        raise GraspError(f"grasp: no contact pattern holds {what}: at best {_fmt_closure(best_closure, cfg)}")
+    search = _Candidates(cfg)
+    cands = iter(search)
+    first = next(cands, None)
+    if first is None:
+        raise GraspError(f"grasp: no contact pattern holds {what}: at best {_fmt_closure(search.best, cfg)}")
     seed = np.asarray(g.object_pos_palm_m or SEED_CENTRE_M, float)
     obj_geom = m.geom("object").id
     tips = {m.geom(f"{f}_tip").id for f in FINGERS}
@@ -286,7 +296,7 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                               "link_clearance_m": float(gap), "closest_link": link})
 
     # the seed placement of the first candidate alone: the common case costs one IK solve
-    quat, az, pts, nrm, c = cands[0]
+    quat, az, pts, nrm, c = first
     z, miss, margin = reach(kin, tip_targets(kin, seed[None], pts, nrm, TOUCH_DEPTH_M))
     if miss[0] <= g.ik_tolerance_m and margin[0] >= g.joint_margin:
         link, gap = clearance(z[0], seed, quat)
@@ -303,7 +313,7 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
         trees = reach_map(kin, g.joint_margin)
     fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
-    for quat, az, pts, nrm, c in cands[:MAX_CANDIDATES]:
+    for quat, az, pts, nrm, c in itertools.islice(itertools.chain([first], cands), MAX_CANDIDATES):
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:
             near = np.stack([trees[f].query(targets[:, f])[0] for f in range(len(FINGERS))], -1)  # (n, 4)

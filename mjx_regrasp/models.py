@@ -8,14 +8,16 @@ too), and only the leaves that differ are stacked; all other leaves are shared.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 
 from .scene import ModelError, Scene
+
+if TYPE_CHECKING:
+    from mujoco import mjx
 
 # leaves of mjx.Model's static part that may differ between our compiled variants without
 # changing any computation: the hfield bounding radii (the scene has no height fields)

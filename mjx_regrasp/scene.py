@@ -17,16 +17,26 @@ import dataclasses
 import functools
 import importlib.resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from . import grasp_synthesis, hand_model, kinematics, objects
 from .config import FINGERS, Config
 from .spatial import quat_mul
+
+if TYPE_CHECKING:
+    from mujoco import mjx
+
+
+def _mjx():
+    """mujoco.mjx, imported on first use: importing it loads mujoco_warp's kernels (4-5 s on
+    a 2-core CPU), which sim.impl = "mujoco" never uses."""
+    from mujoco import mjx
+    return mjx
 
 SCENE_FILE = "scene.xml"
 HAND_FILE = "shadow_e3m5_right.xml"
@@ -236,7 +246,7 @@ def make_scene(cfg: Config, path: Path | None = None) -> Scene:
     qpos0[index.hand_qpos] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(grasp.z_touch)))
     # this process's own device (several processes: the first device of all is process 0's)
     device = jax.local_devices()[0]
-    model = None if cfg.sim.impl == "mujoco" else mjx.put_model(m, device=device, impl=cfg.sim.impl)
+    model = None if cfg.sim.impl == "mujoco" else _mjx().put_model(m, device=device, impl=cfg.sim.impl)
     return Scene(cfg=cfg, mj_model=m, model=model, kin=kin, index=index, qpos0=qpos0, ctrl0=grasp.z_press,
                  grasp=grasp)
 
@@ -255,7 +265,7 @@ def initial_data(scene: Scene, model: mjx.Model | None = None, qpos0=None, ctrl0
     """Traceable initial grasp (object welded) for `model` with its own qpos0 and ctrl0
     (defaults: the scene's); a batched model's episodes each start from their own grasp."""
     model = scene.model if model is None else model
-    return mjx.forward(model, _welded_grasp(scene, qpos0, ctrl0, **make_kwargs))
+    return _mjx().forward(model, _welded_grasp(scene, qpos0, ctrl0, **make_kwargs))
 
 
 def _welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Data:
@@ -263,15 +273,21 @@ def _welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Da
     m = scene.mj_model
     qpos0 = jnp.asarray(scene.qpos0 if qpos0 is None else qpos0)
     ctrl0 = jnp.asarray(scene.ctrl0 if ctrl0 is None else ctrl0)
-    d = mjx.make_data(m, impl=scene.cfg.sim.impl, **make_kwargs)
+    d = _mjx().make_data(m, impl=scene.cfg.sim.impl, **make_kwargs)
     ctrl = jnp.zeros(m.nu, qpos0.dtype).at[scene.index.actuators].set(ctrl0)
     return d.replace(qpos=qpos0, ctrl=ctrl, eq_active=d.eq_active.at[scene.index.hold_weld].set(True))
 
 
-# MJX-JAX's mjx.forward, jitted once with the model as an argument: every caller (reset, the
-# tests) shares its compile for scenes of one structure (a fresh jax.jit(mjx.forward) compiles
-# again: ~8 s on a 2-core CPU)
-forward = jax.jit(mjx.forward)
+@functools.cache
+def _jit_forward():
+    return jax.jit(_mjx().forward)
+
+
+def forward(model: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """MJX-JAX's mjx.forward, jitted once with the model as an argument: every caller (reset,
+    the tests) shares its compile for scenes of one structure (a fresh jax.jit(mjx.forward)
+    compiles again: ~8 s on a 2-core CPU)."""
+    return _jit_forward()(model, d)
 
 
 def _initial_one(scene: Scene) -> mjx.Data:
@@ -322,7 +338,7 @@ def step(scene: Scene, d: mjx.Data, z: jax.Array, model: mjx.Model | None = None
     d = set_targets(scene, d, z)
 
     def body(dd, _):
-        return mjx.step(model, dd), None
+        return _mjx().step(model, dd), None
 
     d, _ = jax.lax.scan(body, d, None, length=scene.cfg.sim.substeps)
     return d

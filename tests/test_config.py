@@ -68,6 +68,7 @@ def test_ints_are_accepted_for_floats():
         ("object.half_extents_m=[0.02, 0.02]", "object.half_extents_m: expected a list of 3 values"),
         ("object.shape='cube'", "object.shape: expected one of ['sphere', 'ellipsoid'"),
         ("object.shape='capsule'\nobject.half_extents_m=[0.02, 0.02, 0.01]", "half length (third, 0.01)"),
+        ("object.shape='capsule'\nobject.half_extents_m=[0.02, 0.02, 0.02]", "must be more than its radius"),
         ("grasp.object_pos_palm_m=[0.01, 0.02]", "grasp.object_pos_palm_m: expected [] or 3 values"),
         ("grasp.object_quat_palm=[0, 0, 0, 0]", "grasp.object_quat_palm: expected [] or a non-zero quaternion"),
         ("gait.order=[]", "gait.order: expected at least one finger"),
