@@ -28,7 +28,9 @@ LAYER = {
     "experiments": 13, "sweep": 13, "bench": 13, "cli": 14,
 }
 CONTROLLER_SIDE = [m for m, layer in LAYER.items() if layer <= LAYER["controller"]]
-OPTIONAL_IMPORTS = {("scene", "warp")}  # sim.impl='warp' checks that warp-lang is installed
+# sim.impl='warp' checks that warp-lang is installed; mujoco.mjx is imported by the MJX
+# backends alone (it loads mujoco_warp's kernels: 4-5 s that sim.impl='mujoco' never needs)
+OPTIONAL_IMPORTS = {("scene", "warp"), ("scene", "mjx")}
 
 
 def _internal_imports(name: str) -> set[str]:
@@ -71,6 +73,16 @@ def test_the_controller_side_never_loads_the_simulator(name):
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('mujoco', 'warp')); print(bad)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "[]", f"importing mjx_regrasp.{name} loaded {res.stdout.strip()}"
+
+
+def test_the_c_mujoco_path_never_loads_mjx():
+    """sim.impl='mujoco' (the CPU default) builds its scene without importing mujoco.mjx;
+    the MJX backends import it where they first use it."""
+    code = ("import sys; from mjx_regrasp import config, scene; "
+            "cfg = config.config_from_dict({}, ['sim.impl=mujoco', 'grasp.object_pos_palm_m=[0.01, -0.04, 0.126]']); "
+            "sc = scene.make_scene(cfg); print('mujoco.mjx' in sys.modules, sc.model is None)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.split() == ["False", "True"], res.stdout + res.stderr
 
 
 def test_public_api_is_re_exported():
