@@ -121,6 +121,10 @@ class SimConfig(_Section):
     impratio: float = _field(10.0, 1.0, 100.0, doc="frictional-to-normal impedance ratio (MuJoCo option)")
     contacts_per_world: int = _field(24, 1, 512, doc="warp: contact slots per episode")
     constraints_per_world: int = _field(192, 1, 4096, doc="warp: constraint rows per episode")
+    cpu_opt_level: int = _field(1, 0, 3, doc="LLVM optimisation level of XLA's CPU backend for an episode's "
+                                              "programs (XLA's own default: 3); not used on a GPU. 1 compiles "
+                                              "them 19-28 % faster; C MuJoCo's controller then runs as fast, "
+                                              "MJX-JAX's physics 10 % slower (3 for long MJX-JAX CPU runs)")
 
     def validate(self) -> None:
         if self.impl == "auto":  # the config holds the backend it runs on: manifests name it
@@ -129,6 +133,11 @@ class SimConfig(_Section):
     @property
     def control_dt_s(self) -> float:
         return self.timestep_s * self.substeps
+
+    @property
+    def compiler_options(self) -> dict[str, int] | None:
+        """jax.jit's compiler_options for an episode's programs on this process's backend."""
+        return {"xla_backend_optimization_level": self.cpu_opt_level} if jax.default_backend() == "cpu" else None
 
 
 def leaves_impl_auto(data: Mapping[str, Any]) -> bool:

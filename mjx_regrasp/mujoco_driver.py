@@ -47,14 +47,6 @@ class MjView(NamedTuple):
         return cls(*(np.stack([getattr(d, f) for d in ds]) for f in cls._fields))
 
 
-# XLA's CPU backend at LLVM optimisation level 1 instead of its default 3, for the
-# controller programs this driver compiles: their compile fell from 29-30 s to 21-23 s for the
-# default episode (2-core CPU, cold cache), their run time stayed within run-to-run noise
-# (2.3-2.9 s against 2.7-3.1 s for 16 episodes x 360 cycles); level 0 compiled in 19 s but ran
-# 23 % slower (docs/results.md, "The smoke sweep's cost").
-CONTROLLER_COMPILER_OPTIONS = {"xla_backend_optimization_level": 1}
-
-
 def _strong(tree):
     """The same arrays without weak types: the loop feeds each call's outputs to the next,
     and a weak-typed leaf of init's state or of the placeholders against a strong one of
@@ -83,7 +75,7 @@ class BatchDriver:
         self.ep = ep
         self.scenes = list(scenes)
         self.nthread = max(1, nthread or os.cpu_count() or 1)
-        opts = CONTROLLER_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+        opts = ep.cfg.sim.compiler_options  # sim.cpu_opt_level (docs/results.md, "The smoke sweep's cost")
         self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
                                        in_axes=(0, 0, 0, 0, None)), compiler_options=opts)

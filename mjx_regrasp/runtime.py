@@ -161,7 +161,7 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
         in_p = None if start == "reset" else 0
         fn = jax.jit(jax.vmap(run_one, in_axes=(0, in_p, 0)),
                      in_shardings=None if shard is None else (shard, None if in_p is None else shard, shard),
-                     out_shardings=shard)
+                     out_shardings=shard, compiler_options=cfg.sim.compiler_options)
         return Program(cfg, ep, padded, with_log, fn, lambda _rows: (d0,), shared_params=start == "reset")
     scenes = [scene_mod.make_scene(c) for c in variants]
     models = stack_models(scenes)
@@ -177,7 +177,8 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
         d = scene_mod.initial_data(sc, model, qpos0, ctrl0)
         return keep(*ep.run(d, e, p, model=model, ctrl0=ctrl0))
 
-    fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard)
+    fn = jax.jit(jax.vmap(run_one), in_shardings=shard, out_shardings=shard,
+                 compiler_options=cfg.sim.compiler_options)
     return Program(cfg, ep, padded, with_log, fn, lambda rows: put(models.select(rows)), randomized=randomized)
 
 
