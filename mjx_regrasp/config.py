@@ -370,11 +370,6 @@ class GaitConfig(_Section):
                                          "whatever the step)")
     regrip_cycles: int = _field(50, 1, 100_000)
     rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
-    still_fingers: tuple[str, ...] = _field((), choices=FINGERS,
-                                            doc="beyond the paper: these fingers' visits do not turn the object "
-                                                "(their MOVE holds the pose), so the three others never carry a "
-                                                "step alone; e.g. ['th'] where fore, middle and ring finger, all "
-                                                "on one side, cannot turn it")
     reposition: bool = _field(False, doc="beyond the paper: after MOVE the relaxed finger lifts off and "
                               "returns to its contact direction at release (RETURN)")
     return_cycles: int = _field(80, 1, 100_000, doc="RETURN phase length (with reposition)")
@@ -388,12 +383,6 @@ class GaitConfig(_Section):
             raise ConfigError("gait.order: expected at least one finger")
         if len(set(self.order)) != len(self.order):
             raise ConfigError(f"gait.order: fingers must not repeat, got {list(self.order)}")
-        missing = [f for f in self.still_fingers if f not in self.order]
-        if missing:
-            raise ConfigError(f"gait.still_fingers: {missing} not in gait.order {list(self.order)}")
-        if set(self.order) <= set(self.still_fingers):
-            raise ConfigError(f"gait.still_fingers: every finger of gait.order is still, so nothing turns "
-                              f"the object (got {list(self.still_fingers)})")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -4,8 +4,7 @@
     SETTLE  released, all four fingers under force control (S_none, phase 2)
     then for each of K gait cycles, for each finger X in `order` (default R, M, F, T):
       RELAX    X's planned force falls to the touch force          (S_X)
-      MOVE     the three passive fingers rotate the object one step (S_X); a finger of
-               gait.still_fingers (beyond the paper) has a MOVE that holds the pose
+      MOVE     the three passive fingers rotate the object one step (S_X)
       RETURN   (gait.reposition only, beyond the paper) X lifts off, returns to its
                contact direction at release and comes down to the surface (S_X)
       EXPLORE  X slides over the surface by Algorithm 1             (S_X)
@@ -54,14 +53,6 @@ class Schedule(NamedTuple):
     visits: int
     order: tuple[int, ...]
     step_rad: float
-    turns: tuple[bool, ...] = ()  # per position in `order`: its visit's MOVE turns (empty: all)
-
-    def turns_before(self, visit):
-        """Turning visits completed before `visit` (an int or an array of them)."""
-        flags = np.asarray(self.turns or (True,) * len(self.order), int)
-        prefix = np.concatenate([[0], np.cumsum(flags)])
-        v = jnp.asarray(visit)
-        return (v // len(self.order)) * int(prefix[-1]) + jnp.asarray(prefix)[v % len(self.order)]
 
     @property
     def visit_len(self) -> int:
@@ -89,7 +80,6 @@ def schedule(cfg: Config) -> Schedule:
         explore=cfg.explore.max_cycles, regrip=g.regrip_cycles,
         visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
         order=tuple(FINGERS.index(f) for f in g.order), step_rad=g.rotation_step_rad,
-        turns=tuple(f not in g.still_fingers for f in g.order),
     )
 
 
@@ -122,12 +112,10 @@ def at(s: Schedule, t: jax.Array) -> GaitPhase:
                        [relax_blend, regrip_blend, 0.0], 1.0)
     blend = jnp.where(in_gait, blend, 1.0)
     after_move = (phase == RETURN) | (phase == EXPLORE) | (phase == REGRIP)
-    v0 = jnp.maximum(visit, 0)
-    turning = jnp.asarray(s.turns or (True,) * len(s.order))[v0 % len(s.order)]
-    done_steps = jnp.where(u >= 0, s.turns_before(v0), 0) + jnp.where(after_move & in_gait & turning, 1, 0)
-    ramp = jnp.where((phase == MOVE) & in_gait & turning, smooth((tau + 1) / s.move), 0.0)
+    done_steps = jnp.where(u >= 0, jnp.maximum(visit, 0), 0) + jnp.where(after_move & in_gait, 1, 0)
+    ramp = jnp.where((phase == MOVE) & in_gait, smooth((tau + 1) / s.move), 0.0)
     past_end = u >= s.visits * s.visit_len
-    done_steps = jnp.where(past_end, s.turns_before(s.visits), done_steps)
+    done_steps = jnp.where(past_end, s.visits, done_steps)
     rotation = s.step_rad * (done_steps + ramp)
     return GaitPhase(phase=phase, visit=visit, active=active, next_active=next_active, tau=tau,
                      blend=blend, rotation_rad=rotation)

@@ -53,36 +53,3 @@ def test_gait_with_reposition_inserts_return_after_move():
     np.testing.assert_allclose(rot, cfg.gait.rotation_step_rad, rtol=1e-6)
     assert (np.asarray(ph.blend)[phase == gait.RETURN] == 0).all()
     assert gait.schedule(load_config()).ret == 0  # the paper's gait has no RETURN
-
-
-def test_still_fingers_hold_the_pose_through_their_move():
-    """gait.still_fingers: the thumb's visits keep the object's target pose; every other
-    visit turns one step, and the total counts the turning visits alone."""
-    cfg = load_config(overrides=["gait.cycles=3", "gait.still_fingers=['th']"])
-    s = gait.schedule(cfg)
-    ph = jax.vmap(lambda t: gait.at(s, t))(jnp.arange(s.total + 5))
-    rot, active = np.asarray(ph.rotation_rad), np.asarray(ph.active)
-    step = cfg.gait.rotation_step_rad
-    turning_rot = np.diff(rot)[active[1:] == 0]  # the thumb is FINGERS[0]
-    assert turning_rot.size and np.all(np.abs(turning_rot) < 1e-7)
-    assert rot[-1] == pytest.approx(9 * step)  # 3 cycles x (rf, mf, ff)
-    # the step already done at each visit's start: 0, 1, 2, 3 (thumb), 3, 4, ...
-    starts = s.fixed + s.settle + s.visit_len * np.arange(s.visits)
-    np.testing.assert_allclose(rot[starts] / step, [0, 1, 2, 3, 3, 4, 5, 6, 6, 7, 8, 9], atol=1e-6)
-    np.testing.assert_array_equal(np.asarray(s.turns_before(jnp.arange(13))), [0, 1, 2, 3, 3, 4, 5, 6, 6, 7, 8, 9, 9])
-    # the paper's gait: every visit turns
-    plain = gait.schedule(load_config(overrides=["gait.cycles=3"]))
-    np.testing.assert_array_equal(np.asarray(plain.turns_before(jnp.arange(13))), np.arange(13))
-
-
-@pytest.mark.parametrize("still, fragment", [
-    ("['th', 'th2']", "gait.still_fingers[1]: expected one of"),
-    ("['rf', 'mf', 'ff', 'th']", "nothing turns the object"),
-])
-def test_still_fingers_bad_values(still, fragment):
-    from mjx_regrasp.config import ConfigError
-
-    with pytest.raises(ConfigError, match=fragment.replace("[", r"\[")):
-        load_config(overrides=[f"gait.still_fingers={still}"])
-    with pytest.raises(ConfigError, match="not in gait.order"):
-        load_config(overrides=["gait.order=['rf', 'mf', 'ff']", "gait.still_fingers=['th']"])
