@@ -39,10 +39,12 @@ from .params import Params, broadcast
 
 def enable_compilation_cache() -> None:
     """JAX's persistent cache (MJX_REGRASP_JAX_CACHE, default ~/.cache/mjx_regrasp/jax):
-    a second run skips the slow CPU compiles."""
+    a second run skips the slow CPU compiles. Every compile is kept: the grasp synthesis's IK
+    programs (0.2-0.9 s each, about 3 s together on a 2-core CPU) fell under JAX's default
+    1 s threshold and were compiled again by every run."""
     path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def init_distributed(coordinator: str, num_processes: int, process_id: int) -> None:

@@ -50,3 +50,20 @@ def test_program_key_changes_with_the_program_only():
         grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}])  # their order (stack rows)
     assert key(seed=3) != ref  # episode keys are folded from the seed inside the program
     assert key(padded=4) != ref and key(n_dev=2) != ref and key(with_log=True) != ref
+
+
+def test_the_persistent_cache_keeps_the_grasp_ik(tmp_path):
+    """A second run loads the grasp synthesis's IK programs (0.2-0.9 s compiles each, under
+    JAX's default 1 s threshold) from the persistent cache instead of compiling them again:
+    even the smallest of them is kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from mjx_regrasp import runtime, config, scene; runtime.enable_compilation_cache(); "
+            "scene.grasp_for(config.load_config(overrides=['sim.impl=mujoco']), None)")
+    env = {**os.environ, "MJX_REGRASP_JAX_CACHE": str(tmp_path / "cache")}
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
+    names = os.listdir(tmp_path / "cache")
+    for program in ("jit__solve_batch", "jit__tips_batch", "jit__set_closure"):
+        assert any(n.startswith(program) for n in names), (program, names)
