@@ -1,6 +1,10 @@
 """The compiled batch program (runtime.py): reuse only for the same program, with the same
 results as a fresh compile."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 from presets import SHORT, TINY_BASE
 
@@ -56,10 +60,6 @@ def test_the_persistent_cache_keeps_the_grasp_ik(tmp_path):
     """A second run loads the grasp synthesis's IK programs (0.2-0.9 s compiles each, under
     JAX's default 1 s threshold) from the persistent cache instead of compiling them again:
     even the smallest of them is kept."""
-    import os
-    import subprocess
-    import sys
-
     code = ("from mjx_regrasp import runtime, config, scene; runtime.enable_compilation_cache(); "
             "scene.grasp_for(config.load_config(overrides=['sim.impl=mujoco']), None)")
     env = {**os.environ, "MJX_REGRASP_JAX_CACHE": str(tmp_path / "cache")}
