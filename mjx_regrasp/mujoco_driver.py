@@ -128,7 +128,9 @@ class BatchDriver:
                     log.append(row)
                 if on_cycle is not None and on_cycle(t, s, datas):
                     break
-        stacked = jax.tree.map(lambda *x: jnp.stack(x, axis=1), *log) if log else None
+        # on the host: one XLA stack of thousands of rows (a long run logged finely) took
+        # minutes to compile
+        stacked = jax.tree.map(lambda *x: np.stack([np.asarray(r) for r in x], axis=1), *log) if log else None
         return s, stacked
 
 
