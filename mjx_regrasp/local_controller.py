@@ -106,5 +106,5 @@ def command(
     dx = p.kp_pos * dp + force_term + dx_extra
     dx = clip_norm(dx, p.max_step_m)
     jac = K.jacobians_at(kin, hand, est.point_m)
-    z = K.clip_ctrl(kin, s.z + K.dls_step_within_limits(kin, jac, dx, s.z, p.ik_damping_m))
+    z = K.clip_ctrl(kin, s.z + K.dls_step(jac, dx, p.ik_damping_m))
     return s._replace(z=z, force_err_prev_n=err)
