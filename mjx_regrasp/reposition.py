@@ -12,7 +12,10 @@ until its next return take it from one step behind to three past its release dir
 The path knows nothing of the object's shape, only what the fingertip remembers and feels:
 straight out by `gait.reposition_clearance_m` in the first quarter (slowly: a pressed tip
 that jumps out releases its force in a cycle or two, a kick to the three-finger grasp,
-measured 0.5 N and 0.0095 rad); across to the release direction (turned by the lead) at a
+measured 0.5 N and 0.0095 rad), and at that speed for as long as the tactile sensor still
+reports a touch (a tip pressed on by the object, e.g. pinned at a joint limit, slides off it
+instead of jumping: measured in the 720 deg runs' first fore-finger RETURN, 0.0174 -> 0.0133
+rad); across to the release direction (turned by the lead) at a
 radius that never shrinks while it flies (the object has turned: its surface along that
 direction may be farther out than at release); down in the last quarter towards
 RETURN_HOVER_M above the release distance, stopping where the tactile sensor reports a
@@ -85,8 +88,8 @@ def step(g: GaitConfig, sched: gait.Schedule, control_dt_s: float, ph: gait.Gait
     across = jnp.maximum(radius, hover + lift)
     target_radius = jnp.where(lifting | descending, hover + lift, across)
     target = obj_pos + direction * target_radius[:, None]
-    vmax = jnp.where(lifting, RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * control_dt_s
-    dx = clip_norm(RETURN_GAIN * (target - centres), vmax)
+    vmax = jnp.where(lifting | (touching & ~descending), RETURN_LIFT_SPEED_M_S, g.reposition_speed_m_s) * control_dt_s
+    dx = clip_norm(RETURN_GAIN * (target - centres), vmax[:, None])
     # a touch on the way down ends the descent there: the command comes back to where the tip
     # is (the servo lags its target; left ahead, it would press the tip in)
     return jnp.where((descending & touching)[:, None], RETURN_GAIN * (measured - centres), dx)

@@ -58,3 +58,9 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
                                reposition.RETURN_GAIN * lead_dir * 1e-3, rtol=1e-4, atol=1e-9)  # float32
     # ...but a touch flag while lifting off (the tip starts in contact) does not hold it down
     assert float(step(phase(0), on_lead, touching=True)[0] @ lead_dir) > 0
+    # a tip still in touch after the lift-off (pressed on by the object) slides off it at the
+    # lift-off speed, not the flight's: a quick slide releases its force in a cycle or two
+    lift_m = reposition.RETURN_LIFT_SPEED_M_S * cfg.sim.control_dt_s
+    stuck = step(phase(sch.ret // 2), jnp.tile(far, (4, 1)), touching=True)
+    assert float(jnp.linalg.norm(stuck[0])) == pytest.approx(lift_m, rel=1e-5)
+    assert lift_m < 0.5 * vmax_m
