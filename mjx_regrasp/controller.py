@@ -156,7 +156,8 @@ class Controller:
             dx_return = _when(ph.phase == gait.RETURN, return_path, local.z, obj_pos, obj_quat, release,
                               obs.in_contact, hand.centres)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return)
-        local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning)
+        local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
+                                         self.limit_aware(ph))
         carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,
                                 ref_quat=pose.ref_quat, phi_s_ref=phi_s_ref, release=release)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
@@ -251,6 +252,21 @@ class Controller:
 
         return jax.lax.cond(exploring, explore_step, hold, ex, q.phi, est.point_m[a], est.normal[a],
                             q.stability_branch.astype(jnp.int32))
+
+    def limit_aware(self, ph: gait.GaitPhase) -> jax.Array:
+        """(4,) the fingers whose IK leaves out an actuator at its limit (kinematics.
+        dls_step_within_limits): with RETURN, the active finger in MOVE and RETURN. Why:
+        the 720 deg runs' worst errors came from the fore finger's first visit, its abduction
+        at its limit after three steps of carry, pressed on by the object at 0.7-0.8 N
+        against its 0.1 N and kicking the object (0.012-0.017 rad) when RETURN pulled it
+        off. Measured (case e, the 8 worst of 64 episodes at 36 gait cycles): 0/8 within
+        both bounds with the plain clip, 1/8 limit-aware in RETURN only, 4/8 in MOVE and
+        RETURN. Not without RETURN: there it made case d6 worse (41/64 within both bounds
+        with the plain clip, 19/64 with the active finger limit-aware in MOVE, 7/64 with
+        every finger limit-aware always)."""
+        if not self.cfg.gait.reposition:
+            return jnp.zeros(len(FINGERS), bool)
+        return (jnp.arange(len(FINGERS)) == ph.active) & ((ph.phase == gait.MOVE) | (ph.phase == gait.RETURN))
 
     def compose(self, ph: gait.GaitPhase, dp: jax.Array, slide: jax.Array, returning: jax.Array,
                 dx_return: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -15,7 +15,9 @@ Robustness to the paper's 3 mm tactile noise is engineered, not assumed:
 
 Composite command, incremental in servo-target space (velocity-form PI):
     dx_i = kp_pos * dp_i + (kf_p * (e_i - e_i_prev) + kf_i * e_i) * d_i + dx_extra_i
-    dz   = J^T (J J^T + mu^2 I)^-1 dx      (per finger, actuator coordinates)
+    dz   = J^T (J J^T + mu^2 I)^-1 dx      (per finger, actuator coordinates; with RETURN,
+                                           for the active finger in MOVE and RETURN an
+                                           actuator at a limit that dz would pass is left out)
     z   <- clip(z + dz, joint limits)
 with e_i = lambda_i - f_i the force error along the planned direction d_i.
 """
@@ -96,15 +98,17 @@ def command(
     dp: jax.Array,
     dx_extra: jax.Array,
     force_on: jax.Array,
+    limit_aware: jax.Array,
 ) -> ControllerState:
     """Composite position/force correction -> IK (at the estimated contacts) -> new servo
     targets. `force_on` (4,) switches a finger's force loop off (a finger in free flight
-    has no force to track)."""
+    has no force to track); `limit_aware` (4,): fingers for which an actuator at a limit is
+    left out of the IK (Controller.limit_aware says which, and the measurements why)."""
     err = fplan.magnitude_n - est.force_n
     force_term = (p.kf_p * (err - s.force_err_prev_n) + p.kf_i * err)[:, None] * fplan.direction
     force_term = jnp.where(force_on[:, None], force_term, 0.0)
     dx = p.kp_pos * dp + force_term + dx_extra
     dx = clip_norm(dx, p.max_step_m)
     jac = K.jacobians_at(kin, hand, est.point_m)
-    z = K.clip_ctrl(kin, s.z + K.dls_step(jac, dx, p.ik_damping_m))
+    z = K.clip_ctrl(kin, s.z + K.dls_step_within_limits(kin, jac, dx, s.z, p.ik_damping_m, limit_aware))
     return s._replace(z=z, force_err_prev_n=err)

@@ -152,6 +152,39 @@ def test_dls_step_is_the_damped_pseudo_inverse():
     np.testing.assert_allclose(dz, ref, rtol=1e-4, atol=1e-9)
 
 
+def test_dls_step_within_limits_moves_the_free_joints_where_one_is_at_its_limit(hand):
+    """An actuator at the end of its range that the step would drive further is left out,
+    so the finger's other actuators make the motion; the plain step's share for it would be
+    clipped away, and the tip would move less (the fore finger pinned on the object at its
+    abduction limit, lifting off in the 720 deg runs' first RETURN)."""
+    _, kin = hand
+    rng = np.random.default_rng(7)
+    j = np.zeros((4, 3, 14))
+    for f in range(4):
+        j[f, :, 3 * f : 3 * f + 3] = rng.normal(size=(3, 3)) * 0.02  # ~2 cm lever arms
+    jac = jnp.asarray(j)
+    dx = jnp.asarray(rng.normal(size=(4, 3)) * 1e-4)
+    mu = 0.01
+    plain = K.dls_step(jac, dx, mu)
+    mid = 0.5 * (kin.ctrl_lower + kin.ctrl_upper)
+    # within the ranges: the same step as dls_step
+    np.testing.assert_allclose(np.asarray(K.dls_step_within_limits(kin, jac, dx, mid, mu)), np.asarray(plain),
+                               rtol=1e-6, atol=1e-12)
+    # actuator 0 at the end its plain step points to: it gets no share, the others more
+    at = 0
+    z = mid.at[at].set(jnp.where(plain[at] < 0, kin.ctrl_lower[at], kin.ctrl_upper[at]))
+    dz = K.dls_step_within_limits(kin, jac, dx, z, mu)
+    assert float(dz[at]) == 0.0
+    reach = lambda step: float(jnp.linalg.norm(jac[0] @ (K.clip_ctrl(kin, z + step) - z) - dx[0]))  # noqa: E731
+    assert reach(dz) < reach(plain)
+    # the other fingers are not affected
+    np.testing.assert_allclose(np.asarray(dz[3:]), np.asarray(plain[3:]), rtol=1e-6, atol=1e-12)
+    # a finger not chosen keeps the plain step (the clip then takes the limited share)
+    others = jnp.array([False, True, True, True])
+    np.testing.assert_allclose(np.asarray(K.dls_step_within_limits(kin, jac, dx, z, mu, others)), np.asarray(plain),
+                               rtol=1e-6, atol=1e-12)
+
+
 def test_hand_state_is_the_forward_kinematics_once(hand):
     """One HandState per cycle carries what FK and the Jacobians would recompute."""
     m, kin = hand
