@@ -253,7 +253,7 @@ class Controller:
         return jax.lax.cond(exploring, explore_step, hold, ex, q.phi, est.point_m[a], est.normal[a],
                             q.stability_branch.astype(jnp.int32))
 
-    def limit_aware(self, ph: gait.GaitPhase) -> jax.Array:
+    def limit_aware(self, ph: gait.GaitPhase) -> jax.Array | None:
         """(4,) the fingers whose IK leaves out an actuator at its limit (kinematics.
         dls_step_within_limits): with RETURN, the active finger in MOVE and RETURN. Why:
         the 720 deg runs' worst errors came from the fore finger's first visit, its abduction
@@ -263,9 +263,9 @@ class Controller:
         both bounds with the plain clip, 1/8 limit-aware in RETURN only, 4/8 in MOVE and
         RETURN. Not without RETURN: there it made case d6 worse (41/64 within both bounds
         with the plain clip, 19/64 with the active finger limit-aware in MOVE, 7/64 with
-        every finger limit-aware always)."""
+        every finger limit-aware always). None without RETURN: the plain step."""
         if not self.cfg.gait.reposition:
-            return jnp.zeros(len(FINGERS), bool)
+            return None
         return (jnp.arange(len(FINGERS)) == ph.active) & ((ph.phase == gait.MOVE) | (ph.phase == gait.RETURN))
 
     def compose(self, ph: gait.GaitPhase, dp: jax.Array, slide: jax.Array, returning: jax.Array,

@@ -98,17 +98,20 @@ def command(
     dp: jax.Array,
     dx_extra: jax.Array,
     force_on: jax.Array,
-    limit_aware: jax.Array,
+    limit_aware: jax.Array | None = None,
 ) -> ControllerState:
     """Composite position/force correction -> IK (at the estimated contacts) -> new servo
     targets. `force_on` (4,) switches a finger's force loop off (a finger in free flight
     has no force to track); `limit_aware` (4,): fingers for which an actuator at a limit is
-    left out of the IK (Controller.limit_aware says which, and the measurements why)."""
+    left out of the IK (Controller.limit_aware says which, and the measurements why; None:
+    none, the plain step)."""
     err = fplan.magnitude_n - est.force_n
     force_term = (p.kf_p * (err - s.force_err_prev_n) + p.kf_i * err)[:, None] * fplan.direction
     force_term = jnp.where(force_on[:, None], force_term, 0.0)
     dx = p.kp_pos * dp + force_term + dx_extra
     dx = clip_norm(dx, p.max_step_m)
     jac = K.jacobians_at(kin, hand, est.point_m)
-    z = K.clip_ctrl(kin, s.z + K.dls_step_within_limits(kin, jac, dx, s.z, p.ik_damping_m, limit_aware))
+    dz = (K.dls_step(jac, dx, p.ik_damping_m) if limit_aware is None else
+          K.dls_step_within_limits(kin, jac, dx, s.z, p.ik_damping_m, limit_aware))
+    z = K.clip_ctrl(kin, s.z + dz)
     return s._replace(z=z, force_err_prev_n=err)

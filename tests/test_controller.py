@@ -90,3 +90,23 @@ def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(scene, cfg, par
         else:  # exploring: Algorithm 1 needs the quality, the log alone needs sigma_min
             np.testing.assert_allclose(np.asarray(i_g.phi_m), np.asarray(i_e.phi_m), rtol=1e-6)
             assert float(i_g.phi) == pytest.approx(float(i_e.phi), rel=1e-6) and float(i_g.sigma_min) == 0
+
+
+def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_only(scene):
+    """Controller.limit_aware: which fingers' IK leaves out an actuator at its limit. With
+    RETURN, the active finger in MOVE and RETURN (pinned at a limit it must still back off
+    and lift off); in other phases, for the passive fingers, and without RETURN at all, the
+    plain step (None), as measured best (case d6)."""
+    from mjx_regrasp import gait
+
+    with_return = controller_mod.Controller(load_config(overrides=["gait.reposition=true"]), scene.kin)
+    sch = with_return.schedule
+    start = sch.fixed + sch.settle
+    for tau, phase in ((2, gait.RELAX), (sch.relax + 2, gait.MOVE), (sch.relax + sch.move + 2, gait.RETURN),
+                       (sch.relax + sch.move + sch.ret + 2, gait.EXPLORE)):
+        ph = gait.at(sch, jnp.asarray(start + tau))
+        assert int(ph.phase) == phase
+        expected = np.arange(4) == int(ph.active) if phase in (gait.MOVE, gait.RETURN) else np.zeros(4, bool)
+        np.testing.assert_array_equal(np.asarray(with_return.limit_aware(ph)), expected)
+    paper = controller_mod.Controller(load_config(), scene.kin)
+    assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2))) is None
