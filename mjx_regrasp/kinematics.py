@@ -196,15 +196,14 @@ LIMIT_TOL = 1e-6  # a servo target this close to its range's end counts as at th
 
 
 def dls_step_within_limits(kin: HandKinematics, jac: jax.Array, dx: jax.Array, z: jax.Array,
-                           damping_m: float | jax.Array, fingers: jax.Array | None = None) -> jax.Array:
+                           damping_m: float | jax.Array, fingers: jax.Array) -> jax.Array:
     """dls_step for servo targets `z` that stay within their ranges: for the `fingers` (4,)
-    bool (default all), an actuator already at an end of its range that the step would drive
+    bool, an actuator already at an end of its range that the step would drive
     further is taken out of the solve (its column zeroed), so the finger's other joints make
     the motion instead of the clip swallowing that actuator's share."""
     dz = dls_step(jac, dx, damping_m)
     blocked = ((z <= kin.ctrl_lower + LIMIT_TOL) & (dz < 0)) | ((z >= kin.ctrl_upper - LIMIT_TOL) & (dz > 0))
-    chosen = jnp.ones(jac.shape[0], bool) if fingers is None else fingers
-    return dls_step(jnp.where(blocked[None, None, :] & chosen[:, None, None], 0.0, jac), dx, damping_m)
+    return dls_step(jnp.where(blocked[None, None, :] & fingers[:, None, None], 0.0, jac), dx, damping_m)
 
 
 def clip_ctrl(kin: HandKinematics, z: jax.Array) -> jax.Array:

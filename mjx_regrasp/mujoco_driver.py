@@ -130,7 +130,7 @@ class BatchDriver:
                     break
         # on the host: one XLA stack of thousands of rows (a long run logged finely) took
         # minutes to compile
-        stacked = jax.tree.map(lambda *x: np.stack([np.asarray(r) for r in x], axis=1), *log) if log else None
+        stacked = jax.tree.map(lambda *x: np.stack(x, axis=1), *log) if log else None
         return s, stacked
 
 

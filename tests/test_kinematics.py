@@ -167,13 +167,14 @@ def test_dls_step_within_limits_moves_the_free_joints_where_one_is_at_its_limit(
     mu = 0.01
     plain = K.dls_step(jac, dx, mu)
     mid = 0.5 * (kin.ctrl_lower + kin.ctrl_upper)
+    every = jnp.ones(4, bool)
     # within the ranges: the same step as dls_step
-    np.testing.assert_allclose(np.asarray(K.dls_step_within_limits(kin, jac, dx, mid, mu)), np.asarray(plain),
+    np.testing.assert_allclose(np.asarray(K.dls_step_within_limits(kin, jac, dx, mid, mu, every)), np.asarray(plain),
                                rtol=1e-6, atol=1e-12)
     # actuator 0 at the end its plain step points to: it gets no share, the others more
     at = 0
     z = mid.at[at].set(jnp.where(plain[at] < 0, kin.ctrl_lower[at], kin.ctrl_upper[at]))
-    dz = K.dls_step_within_limits(kin, jac, dx, z, mu)
+    dz = K.dls_step_within_limits(kin, jac, dx, z, mu, every)
     assert float(dz[at]) == 0.0
     reach = lambda step: float(jnp.linalg.norm(jac[0] @ (K.clip_ctrl(kin, z + step) - z) - dx[0]))  # noqa: E731
     assert reach(dz) < reach(plain)
