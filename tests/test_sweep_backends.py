@@ -1,6 +1,6 @@
 """The sweep on each MJX backend against the C MuJoCo reference sweep (conftest's
-sweep_reference): batched model fields in one compile, a 2-device mesh, MJX-JAX and
-MJX-Warp episode by episode. The store's own behaviour (resume, chunks, processes) is
+sweep_reference): MJX-JAX with batched model fields in one compile over a 2-device mesh,
+and MJX-Warp, episode by episode. The store's own behaviour (resume, chunks, processes) is
 tests/test_sweep.py, on C MuJoCo."""
 
 import json
@@ -16,18 +16,28 @@ from presets import TINY_BASE, assert_equivalent, tiny_spec
 from mjx_regrasp import sweep
 
 
-def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_path(tmp_path, sweep_reference):
-    """MJX-JAX: object.* axes are batched (stacked mjx.Model leaves, each episode its own
-    grasp) and explore.eta is traced: one compile group. The default point equals the
-    reference sweep's kp_pos = 0.8 point (same config; other code path and backend: C MuJoCo)
-    to the chunk tolerances; another radius or eta changes the episodes (identical inputs in
-    one vmap would give identical lanes)."""
+def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
+    """MJX-JAX on a 2-device mesh (XLA_FLAGS=--xla_force_host_platform_device_count=2, in a
+    subprocess): object.* axes are batched (stacked mjx.Model leaves, each episode its own
+    grasp) and explore.eta is traced, so the four points are one compile group whose chunk's
+    episode axis (model leaves included) is split over the two devices. The default point
+    equals the C MuJoCo reference sweep's kp_pos = 0.8 point (same config; other code path,
+    backend and mesh) to the chunk tolerances; another radius or eta changes the episodes
+    (identical inputs in one vmap would give identical lanes). One test for both, since each
+    costs an MJX-JAX compile of about a minute on 2 cores; MJX-JAX's plain program is the
+    episode tests' (tests/test_episode.py)."""
     ref, _ = sweep_reference
     grid = [{"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
             {"key": "explore.eta", "values": [5e-5, 1e-3]}]
+    f = tmp_path / "s.toml"
+    spec = tiny_spec(base=TINY_BASE, grid=grid, chunk_size=12)
+    f.write_text(tomli_w.dumps(spec.as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
-    sweep.run_sweep(tiny_spec(base=TINY_BASE, grid=grid, chunk_size=12), out, progress=False)
-    assert json.loads((out / "manifest.json").read_text())["compile_groups"] == 1
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
+                   env=env, check=True, capture_output=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["devices"] == 2 and manifest["compile_groups"] == 1
     got = pd.read_parquet(out / "episodes.parquet")
     default = got[got["point"] == 0].drop(columns=["object.half_extents_m", "explore.eta"]).reset_index(drop=True)
     plain = ref[ref["controller.kp_pos"] == 0.8].drop(columns=["controller.kp_pos"]).reset_index(drop=True)
@@ -37,30 +47,13 @@ def test_model_and_explore_fields_share_one_compile_and_agree_with_the_plain_pat
     assert not np.array_equal(lane(0, "explore_phi_gain_0"), lane(1, "explore_phi_gain_0"))  # eta 1e-3
 
 
-def test_two_devices_shard_the_episodes_and_agree_with_one(tmp_path, sweep_reference):
-    """XLA_FLAGS=--xla_force_host_platform_device_count=2: MJX-JAX's plain sweep program with
-    its chunk's episode axis split over a 2-device mesh equals the C MuJoCo reference: same
-    episodes and flags, values within the chunk-size tolerances (each device runs a smaller
-    float32 batch; a one-device MJX-JAX run is the test above, batched model fields and all)."""
-    ref, _ = sweep_reference
-    f = tmp_path / "s.toml"
-    f.write_text(tomli_w.dumps(tiny_spec(base=TINY_BASE).as_dict() | {"random": {}}).replace("[random]\n", ""))
-    out = tmp_path / "store"
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
-                   env=env, check=True, capture_output=True)
-    assert json.loads((out / "manifest.json").read_text())["devices"] == 2
-    got = pd.read_parquet(out / "episodes.parquet")
-    assert_equivalent(got, ref)
-
-
 def test_warp_gives_the_same_episodes(tmp_path, sweep_reference, warp_scene):
     """The same sweep on MJX-Warp equals the C MuJoCo reference (sim.impl = "mujoco":
     float64 physics on a thread pool, the same batched controller) episode by episode within
     the float32 tolerances (presets.CHUNK_ATOL; measured on the smoke sweep: C MuJoCo vs MJX-JAX
     within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS). MJX-JAX
-    is held to the same reference by the two tests above: its plain program on a 2-device mesh
-    and its batched-model program on one device. `warp_scene` skips without warp-lang (CI,
+    is held to the same reference by the test above (batched model fields, 2-device mesh).
+    `warp_scene` skips without warp-lang (CI,
     MJX_REGRASP_REQUIRE_WARP=1: fails)."""
     ref, _ = sweep_reference
     out = tmp_path / "store"
