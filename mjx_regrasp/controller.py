@@ -271,12 +271,14 @@ class Controller:
     def compose(self, ph: gait.GaitPhase, dp: jax.Array, slide: jax.Array, returning: jax.Array,
                 dx_return: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Per finger: which eq. 1 displacement and which extra Cartesian step it takes.
-        The exploring finger slides (it leaves the object's rigid motion); a returning
-        finger follows its RETURN path alone."""
+        Every finger follows eq. 1 (the object's pose correction carried to its contact),
+        the exploring finger too, with its slide added: when the passive fingers push the
+        object back towards its target, the explorer gives way with it instead of standing
+        as a wall that the object is pressed against and then released from (measured in
+        docs/results.md, "the explorer in eq. 1"). A returning finger follows its RETURN
+        path alone."""
         is_active = jnp.arange(len(FINGERS)) == ph.active
-        exploring = ph.phase == gait.EXPLORE
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
-        dp = jnp.where((is_active & exploring)[:, None], 0.0, dp)
         dp = jnp.where(returning[:, None], 0.0, dp)
         dx_extra = jnp.where(returning[:, None], dx_return, dx_extra)
         return dp, dx_extra

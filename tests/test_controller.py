@@ -110,3 +110,32 @@ def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_
         np.testing.assert_array_equal(np.asarray(with_return.limit_aware(ph)), expected)
     paper = controller_mod.Controller(load_config(), scene.kin)
     assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2))) is None
+
+
+def test_every_finger_but_a_returning_one_follows_eq1(scene):
+    """Controller.compose: the exploring finger takes eq. 1's displacement plus its slide
+    (with it left out, an explorer pressed on by the corrected object kicked it when it let
+    go: docs/results.md); in RETURN the returning finger follows its path alone."""
+    from mjx_regrasp import gait
+
+    ctl = controller_mod.Controller(load_config(overrides=["gait.reposition=true"]), scene.kin)
+    sch = ctl.schedule
+    dp = jnp.arange(12.0).reshape(4, 3) + 1.0
+    slide = jnp.array([0.1, 0.2, 0.3])
+    dx_return = -jnp.ones((4, 3))
+    start = sch.fixed + sch.settle
+    for tau, phase in ((sch.relax + sch.move + sch.ret + 2, gait.EXPLORE), (sch.relax + sch.move + 2, gait.RETURN)):
+        ph = gait.at(sch, jnp.asarray(start + tau))
+        assert int(ph.phase) == phase
+        active = np.arange(4) == int(ph.active)
+        returning = jnp.asarray(active & (phase == gait.RETURN))
+        got_dp, got_extra = ctl.compose(ph, dp, slide if phase == gait.EXPLORE else jnp.zeros(3), returning,
+                                        dx_return)
+        if phase == gait.EXPLORE:
+            np.testing.assert_array_equal(np.asarray(got_dp), np.asarray(dp))
+            np.testing.assert_array_equal(np.asarray(got_extra)[active][0], np.asarray(slide))
+            np.testing.assert_array_equal(np.asarray(got_extra)[~active], 0.0)
+        else:
+            np.testing.assert_array_equal(np.asarray(got_dp)[active], 0.0)
+            np.testing.assert_array_equal(np.asarray(got_dp)[~active], np.asarray(dp)[~active])
+            np.testing.assert_array_equal(np.asarray(got_extra)[active], -1.0)
