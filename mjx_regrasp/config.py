@@ -271,9 +271,10 @@ class EstimatorConfig(_Section):
 
     _key = "estimator"
     enabled: bool = _field(True, doc="false: the controller uses the latest vision frame as it is")
-    odometry: str = _field("tips", choices=("contacts", "tips", "none"),
+    odometry: str = _field("rolling", choices=("contacts", "tips", "rolling", "none"),
                            doc="prediction: rigid motion of the passive contact points (FK + tactile), of the "
-                               "passive fingertip centres (FK), or none (constant pose)")
+                               "passive fingertip centres (FK), the object rolled without slip by the fingertips "
+                               "(FK + tactile contact points), or none (constant pose)")
     learn_vision_noise: bool = _field(True, doc="measure the vision noise from the frames while the fixture "
                                       "holds the object (else use vision_*_std)")
     vision_pos_std_m: float = _field(0.001, 0.0, 0.1, lo_open=True, traced=True,
@@ -311,6 +312,10 @@ class ControllerConfig(_Section):
     grip_force_n: float = _field(2.0, 0.1, 5.0, traced=True, doc="mean planned force of the passive fingers")
     touch_force_n: float = _field(0.1, 0.0, 1.0, traced=True, doc="the exploring finger's normal force (paper: 0.1)")
     kp_pos: float = _field(0.8, 0.0, 1.0, traced=True, doc="fraction of the eq. 1 displacement commanded per cycle")
+    explorer_eq1_weight: float = _field(1.0, 0.0, 1.0, traced=True,
+                                        doc="share of eq. 1's displacement the exploring finger takes in EXPLORE "
+                                            "(0: it stands while the passive fingers correct the object, 1: it "
+                                            "moves with the object)")
     kf_p: float = _field(1e-3, 0.0, 0.05, traced=True, doc="m/N on the change of force error (velocity-form PI)")
     kf_i: float = _field(3e-4, 0.0, 0.01, traced=True, doc="m/N per cycle on the force error")
     ik_damping_m: float = _field(0.01, 1e-5, 0.2, traced=True, doc="DLS damping mu")

@@ -155,7 +155,7 @@ class Controller:
 
             dx_return = _when(ph.phase == gait.RETURN, return_path, local.z, obj_pos, obj_quat, release,
                               obs.in_contact, hand.centres)
-        dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return)
+        dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return, p.explorer_eq1_weight)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
                                          self.limit_aware(ph))
         carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,
@@ -178,9 +178,10 @@ class Controller:
         if not cfg.enabled:
             return es, obs.object_pos_m, obs.object_quat
         passive = jnp.arange(len(FINGERS)) != ph.active
-        points = hand.centres if cfg.odometry == "tips" else est.point_m
         holding = ph.phase == gait.FIXED  # the fixture holds the object: no odometry
-        es = estimation.step(cfg, params.estimator, es, obs, points, passive & obs.in_contact & ~holding, holding)
+        odo = estimation.OdometryInput(centres_m=hand.centres, rot=hand.rot, contact_m=est.point_m,
+                                       valid=passive & obs.in_contact & ~holding)
+        es = estimation.step(cfg, params.estimator, es, obs, odo, holding)
         return es, es.pos_m, es.quat
 
     def force_plan(self, est: local_controller.ContactEstimate, ph: gait.GaitPhase, params: Params) -> ForcePlan:
@@ -269,16 +270,18 @@ class Controller:
         return (jnp.arange(len(FINGERS)) == ph.active) & ((ph.phase == gait.MOVE) | (ph.phase == gait.RETURN))
 
     def compose(self, ph: gait.GaitPhase, dp: jax.Array, slide: jax.Array, returning: jax.Array,
-                dx_return: jax.Array) -> tuple[jax.Array, jax.Array]:
+                dx_return: jax.Array, explorer_eq1_weight: jax.Array = 1.0) -> tuple[jax.Array, jax.Array]:
         """Per finger: which eq. 1 displacement and which extra Cartesian step it takes.
         Every finger follows eq. 1 (the object's pose correction carried to its contact),
-        the exploring finger too, with its slide added: when the passive fingers push the
-        object back towards its target, the explorer gives way with it instead of standing
-        as a wall that the object is pressed against and then released from (measured in
-        docs/results.md, "the explorer in eq. 1"). A returning finger follows its RETURN
-        path alone."""
+        the exploring finger too (by `controller.explorer_eq1_weight`, default all of it),
+        with its slide added: when the passive fingers push the object back towards its
+        target, the explorer gives way with it instead of standing as a wall that the object
+        is pressed against and then released from (measured in docs/results.md, "the
+        explorer in eq. 1"). A returning finger follows its RETURN path alone."""
         is_active = jnp.arange(len(FINGERS)) == ph.active
+        exploring = is_active & (ph.phase == gait.EXPLORE)
         dx_extra = jnp.where(is_active[:, None], slide[None, :], 0.0)
+        dp = jnp.where(exploring[:, None], explorer_eq1_weight * dp, dp)
         dp = jnp.where(returning[:, None], 0.0, dp)
         dx_extra = jnp.where(returning[:, None], dx_return, dx_extra)
         return dp, dx_extra

@@ -5,12 +5,19 @@ An error-state Kalman filter on the pose x = (p, R) in the palm frame and per-ax
 factors k (3,); error state delta = (dp, dtheta, dk, dp_ref, dtheta_ref) (15,), dtheta a
 palm-frame rotation vector (R_true = exp(dtheta) R_est):
 
-  prediction (every cycle): the rigid motion (R_o, t_o) of the passive fingers between the
-      last cycle and this one, a weighted Kabsch fit (`odometry`: "tips", the fingertip
-      centres by FK of the measured joints; "contacts", the contact points that FK and the
-      filtered tactile directions give; "none", a constant pose). The object is assumed to
-      move with its grasp, each palm axis of its rotation scaled by (1 + k_i):
-      w = log(R_o), R <- exp((1 + k) * w) R, p <- exp((1 + k) * w) (p - c_prev) + c_now.
+  prediction (every cycle): the object's motion (R_o = exp(w), t_o) that the passive fingers
+      gave it between the last cycle and this one (`odometry`):
+      "rolling" (default): the fingertips roll on the object without slip, so at each
+      contact c_i (FK + the filtered tactile direction, last cycle) the object's material
+      point moves as the fingertip's: dp + w x (c_i - p) = dc_i + w_i x (c_i - centre_i),
+      with dc_i, w_i the tip's displacement and rotation by FK of the measured joints; a
+      least-squares fit over the contacts (3 equations each), p <- p + dp;
+      "tips": the fingertip centres' rigid motion, a weighted Kabsch fit,
+      p <- exp((1 + k) * w) (p - c_prev) + c_now; it reads R / (R + r) of a sphere's turn
+      when the tips (radius r) do not turn themselves (0.71 for the default grasp; the
+      creep factors below absorb it); "contacts": the same fit of the contact points (their
+      3 mm tactile noise moves the fit); "none", a constant pose. Each palm axis of the
+      rotation is scaled by (1 + k_i): R <- exp((1 + k) * w) R.
       Only fingers reported in contact in both cycles take part, at least three (else the
       pose is held), and none while the fixture holds the object. P <- F P F^T + Q,
       F = I + diag(w) in the (dtheta, dk) block, Q = diag(odom_pos_std^2 I3,
@@ -23,7 +30,11 @@ palm-frame rotation vector (R_true = exp(dtheta) R_est):
       0.086 rad MOVE) as the force loop reshapes the triangle of tips. Both are steady
       within a visit, so they are states, observed by the vision corrections whenever the
       grasp turns; without them the estimate trails vision by the unseen part of every turn
-      divided by the Kalman gain (0.0095 rad at the defaults with exact vision).
+      divided by the Kalman gain (0.0095 rad at the defaults with exact vision). The rolling
+      model reads the turn whole (per cycle against the true object, 4 episodes: 1.006 of
+      it in MOVE, against 0.77 for "tips"), so k is left with the residual: MuJoCo's soft
+      friction lets the object slip on the tips under its weight (0.2-0.3 mm/s,
+      scripts/hold_creep.py), which no odometry of the hand can see (docs/results.md).
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
       (L = noise.vision_latency_cycles, the latency the filter is built for), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the
@@ -70,7 +81,7 @@ from .observation import Observation
 from .params import EstimatorParams
 from .spatial import quat_conj, quat_from_mat, quat_from_rotvec, quat_mul, quat_to_mat, quat_to_rotvec, unit
 
-ODOMETRY = ("contacts", "tips", "none")
+ODOMETRY = ("contacts", "tips", "rolling", "none")
 MIN_ODOMETRY_POINTS = 3  # a rigid motion in 3-D needs three non-collinear points
 # the error state's blocks
 P_, TH, K_, P_REF, TH_REF = (slice(i, i + 3) for i in range(0, 15, 3))
@@ -80,7 +91,18 @@ N_NOW = 9  # p, theta, k: the part that moves (the clone is a copy of its first 
 # k fitted a spurious turn of the tips (k_z -> -1.4 in a noisy episode: the prediction then
 # turned against the tips, the controller chased it, and the error oscillated to 0.03 rad)
 MAX_CREEP = 0.5
+ROLLING_LENGTH_M = 0.03  # the rolling fit's scale between metres and radians (a grasp's size)
 MIN_CALIBRATION_FRAMES = 3  # fewer held frames: the configured vision std's are used
+
+
+class OdometryInput(NamedTuple):
+    """What the hand senses of its passive fingers in one cycle (all from the measured joints
+    and the filtered tactile directions)."""
+
+    centres_m: jax.Array  # (4, 3) fingertip sphere centres (FK), palm frame
+    rot: jax.Array  # (4, 3, 3) distal body orientations (FK), palm frame
+    contact_m: jax.Array  # (4, 3) estimated contact points (FK + filtered tactile direction)
+    valid: jax.Array  # (4,) bool: passive and reported in contact
 
 
 class EstimatorState(NamedTuple):
@@ -92,6 +114,8 @@ class EstimatorState(NamedTuple):
     cov: jax.Array  # (15, 15) error-state covariance (m^2, rad^2, 1)
     prev_points_m: jax.Array  # (4, 3) the odometry points of the last cycle
     prev_valid: jax.Array  # (4,) bool
+    prev_rot: jax.Array  # (4, 3, 3) the distal orientations of the last cycle (rolling odometry)
+    prev_contact_m: jax.Array  # (4, 3) the contact estimates of the last cycle (rolling odometry)
     hist_pos_m: jax.Array  # (L+1, 3) estimates of the last L+1 cycles, newest first
     hist_quat: jax.Array  # (L+1, 4)
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in the last cycle (palm frame, before k)
@@ -113,6 +137,7 @@ def init(obs: Observation, p: EstimatorParams, latency_cycles: int) -> Estimator
     return EstimatorState(pos_m=obs.object_pos_m, quat=obs.object_quat, odom_scale=jnp.zeros(3),
                           ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat, cov=_clone(cov),
                           prev_points_m=jnp.zeros((4, 3)), prev_valid=jnp.zeros(4, bool),
+                          prev_rot=jnp.tile(jnp.eye(3), (4, 1, 1)), prev_contact_m=jnp.zeros((4, 3)),
                           hist_pos_m=jnp.tile(obs.object_pos_m, (n, 1)), hist_quat=jnp.tile(obs.object_quat, (n, 1)),
                           odom_rotvec_rad=jnp.zeros(3), frames_used=jnp.asarray(0), frames_gated=jnp.asarray(0),
                           anchor_pos_m=obs.object_pos_m, anchor_quat=obs.object_quat, frame_mean=jnp.zeros(6),
@@ -133,25 +158,55 @@ def kabsch(a: jax.Array, b: jax.Array, w: jax.Array) -> tuple[jax.Array, jax.Arr
     return r, ca, cb
 
 
-def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, points: jax.Array,
-            valid: jax.Array) -> EstimatorState:
-    """Carry the pose by the rigid motion of the valid points since the last cycle, its
-    rotation scaled by (1 + k)."""
-    both = valid & s.prev_valid
+def rolling_motion(prev_centres, prev_rot, prev_contact, centres, rot, w, origin, length_m):
+    """The object's small motion (translation of `origin` (3,), rotation vector (3,)) that
+    rolls it, without slip, with fingertips that moved from (prev_centres, prev_rot) to
+    (centres, rot), touching at prev_contact: at each contact the object's material point
+    moves as the fingertip's, dp + dth x (c - origin) = dc_i + dth_i x (c - centre_i),
+    solved by weighted least squares over the contacts (weights w (n,)). The rotation
+    columns are scaled by `length_m` so that metres and radians weigh alike."""
+    dc = centres - prev_centres
+    dth_tip = jax.vmap(lambda a, b: quat_to_rotvec(quat_from_mat(b @ a.T)))(prev_rot, rot)
+    b = dc + jnp.cross(dth_tip, prev_contact - prev_centres)  # (n, 3) the tip's material at the contact
+    r = (prev_contact - origin) / length_m
+    skew = jnp.stack([jnp.zeros_like(r[:, 0]), -r[:, 2], r[:, 1], r[:, 2], jnp.zeros_like(r[:, 0]), -r[:, 0],
+                      -r[:, 1], r[:, 0], jnp.zeros_like(r[:, 0])], -1).reshape(-1, 3, 3)
+    a = jnp.concatenate([jnp.broadcast_to(jnp.eye(3), skew.shape), -skew], axis=-1)  # (n, 3, 6)
+    normal = jnp.einsum("n,nki,nkj->ij", w, a, a) + 1e-9 * jnp.eye(6)
+    x = jnp.linalg.solve(normal, jnp.einsum("n,nki,nk->i", w, a, b))
+    return x[:3], x[3:] / length_m
+
+
+def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: OdometryInput) -> EstimatorState:
+    """Carry the pose by the motion of the valid fingers since the last cycle ("tips",
+    "contacts": the rigid motion of their points; "rolling": the object rolled by the
+    fingertips), its rotation scaled by (1 + k)."""
+    points = odo.contact_m if cfg.odometry == "contacts" else odo.centres_m
+    both = odo.valid & s.prev_valid
     enough = both.sum() >= MIN_ODOMETRY_POINTS
     if cfg.odometry == "none":
         enough = jnp.asarray(False)
-    r, ca, cb = kabsch(s.prev_points_m, points, both.astype(points.dtype))
-    enough = enough & jnp.all(jnp.isfinite(r))
-    w = jnp.where(enough, quat_to_rotvec(quat_from_mat(jnp.where(enough, r, jnp.eye(3)))), 0.0)
-    rq = quat_from_rotvec((1.0 + s.odom_scale) * w)  # k stays within +-MAX_CREEP (correct)
-    pos = jnp.where(enough, quat_to_mat(rq) @ (s.pos_m - ca) + cb, s.pos_m)
+    wts = both.astype(points.dtype)
+    if cfg.odometry == "rolling":
+        dpos, w = rolling_motion(s.prev_points_m, s.prev_rot, s.prev_contact_m, odo.centres_m, odo.rot, wts,
+                                 s.pos_m, ROLLING_LENGTH_M)
+        enough = enough & jnp.all(jnp.isfinite(w)) & jnp.all(jnp.isfinite(dpos))
+        w = jnp.where(enough, w, 0.0)
+        rq = quat_from_rotvec((1.0 + s.odom_scale) * w)
+        pos = jnp.where(enough, s.pos_m + dpos, s.pos_m)
+    else:
+        r, ca, cb = kabsch(s.prev_points_m, points, wts)
+        enough = enough & jnp.all(jnp.isfinite(r))
+        w = jnp.where(enough, quat_to_rotvec(quat_from_mat(jnp.where(enough, r, jnp.eye(3)))), 0.0)
+        rq = quat_from_rotvec((1.0 + s.odom_scale) * w)  # k stays within +-MAX_CREEP (correct)
+        pos = jnp.where(enough, quat_to_mat(rq) @ (s.pos_m - ca) + cb, s.pos_m)
     quat = unit(quat_mul(rq, s.quat))
     f = jnp.eye(N_ERR).at[TH, K_].set(jnp.diag(w))
     q = jnp.concatenate([jnp.full(3, p.odom_pos_std_m**2), jnp.full(3, p.odom_rot_std_rad**2),
                          jnp.full(3, p.odom_scale_walk_std**2), jnp.zeros(6)])
-    return s._replace(pos_m=pos, quat=quat, cov=f @ s.cov @ f.T + jnp.diag(q), prev_points_m=points,
-                      prev_valid=valid, odom_rotvec_rad=w)
+    prev = odo.centres_m if cfg.odometry == "rolling" else points
+    return s._replace(pos_m=pos, quat=quat, cov=f @ s.cov @ f.T + jnp.diag(q), prev_points_m=prev,
+                      prev_valid=odo.valid, prev_rot=odo.rot, prev_contact_m=odo.contact_m, odom_rotvec_rad=w)
 
 
 def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax.Array,
@@ -211,13 +266,13 @@ def calibrate(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, obs: 
                       frames_used=s.frames_used + fresh.astype(jnp.int32))
 
 
-def step(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, obs: Observation, points: jax.Array,
-         valid: jax.Array, holding: jax.Array) -> EstimatorState:
+def step(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, obs: Observation, odo: OdometryInput,
+         holding: jax.Array) -> EstimatorState:
     """One control cycle: while `holding` (the fixture holds the object) calibrate; else
-    predict by the odometry `points` (4, 3) of the `valid` (4,) fingers (passive and in
-    contact), push the prediction into the history and fuse vision."""
+    predict by the odometry of the valid fingers (passive and in contact), push the
+    prediction into the history and fuse vision."""
     def moving(s):
-        s = predict(cfg, p, s, points, valid)
+        s = predict(cfg, p, s, odo)
         s = s._replace(hist_pos_m=jnp.concatenate([s.pos_m[None], s.hist_pos_m[:-1]]),
                        hist_quat=jnp.concatenate([s.quat[None], s.hist_quat[:-1]]))
         return correct(p, s, obs.object_pos_m, obs.object_quat, obs.vision_fresh)
@@ -232,4 +287,5 @@ def pose_error(pos_true, quat_true, pos_est, quat_est) -> tuple[jax.Array, jax.A
             jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_true, quat_conj(quat_est)))))
 
 
-__all__ = ["EstimatorState", "ODOMETRY", "init", "step", "predict", "correct", "kabsch", "pose_error"]
+__all__ = ["EstimatorState", "OdometryInput", "ODOMETRY", "init", "step", "predict", "correct", "kabsch",
+           "rolling_motion", "pose_error"]

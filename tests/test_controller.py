@@ -113,9 +113,10 @@ def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_
 
 
 def test_every_finger_but_a_returning_one_follows_eq1(scene):
-    """Controller.compose: the exploring finger takes eq. 1's displacement plus its slide
-    (with it left out, an explorer pressed on by the corrected object kicked it when it let
-    go: docs/results.md); in RETURN the returning finger follows its path alone."""
+    """Controller.compose: the exploring finger takes eq. 1's displacement (scaled by
+    controller.explorer_eq1_weight) plus its slide (with it left out, an explorer pressed on
+    by the corrected object kicked it when it let go: docs/results.md); in RETURN the
+    returning finger follows its path alone."""
     from mjx_regrasp import gait
 
     ctl = controller_mod.Controller(load_config(overrides=["gait.reposition=true"]), scene.kin)
@@ -135,6 +136,11 @@ def test_every_finger_but_a_returning_one_follows_eq1(scene):
             np.testing.assert_array_equal(np.asarray(got_dp), np.asarray(dp))
             np.testing.assert_array_equal(np.asarray(got_extra)[active][0], np.asarray(slide))
             np.testing.assert_array_equal(np.asarray(got_extra)[~active], 0.0)
+            # controller.explorer_eq1_weight scales the explorer's share alone
+            part_dp, part_extra = ctl.compose(ph, dp, slide, returning, dx_return, jnp.asarray(0.25))
+            np.testing.assert_allclose(np.asarray(part_dp)[active], 0.25 * np.asarray(dp)[active])
+            np.testing.assert_array_equal(np.asarray(part_dp)[~active], np.asarray(dp)[~active])
+            np.testing.assert_array_equal(np.asarray(part_extra), np.asarray(got_extra))
         else:
             np.testing.assert_array_equal(np.asarray(got_dp)[active], 0.0)
             np.testing.assert_array_equal(np.asarray(got_dp)[~active], np.asarray(dp)[~active])

@@ -74,7 +74,11 @@ def _run(world, overrides=(), latency=0):
     def body(s, x):
         o, pts, t = x
         holding = t < HELD
-        s = estimation.step(cfg.estimator, p, s, o, pts, valid & ~holding, holding)
+        # the synthetic tips are points (no orientation, touching at their centres): every
+        # odometry model then reads the rigid motion of the three points
+        odo = estimation.OdometryInput(centres_m=pts, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=pts,
+                                       valid=valid & ~holding)
+        s = estimation.step(cfg.estimator, p, s, o, odo, holding)
         return s, (s.pos_m, s.quat, s.odom_scale, s.ref_pos_m, s.ref_quat)
 
     return jax.jit(lambda s0: jax.lax.scan(body, s0, (obs, jnp.asarray(tips), jnp.arange(CYCLES))))(s0)
@@ -190,6 +194,66 @@ def test_step_is_the_same_under_vmap_and_jit():
     s = estimation.init(obs, p, 0)
     pts = jnp.stack([jnp.asarray(world[2][49]), jnp.asarray(world[2][50])])
     valid = jnp.ones(4, bool)
-    one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, x, valid, jnp.asarray(False)))(s, pts[1])
-    both = jax.vmap(lambda x: estimation.step(cfg, p, s, obs, x, valid, jnp.asarray(False)))(pts)
+    odo = lambda x: estimation.OdometryInput(centres_m=x, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=x,  # noqa: E731
+                                             valid=valid)
+    one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, odo(x), jnp.asarray(False)))(s, pts[1])
+    both = jax.vmap(lambda x: estimation.step(cfg, p, s, obs, odo(x), jnp.asarray(False)))(pts)
     np.testing.assert_allclose(np.asarray(both.pos_m[1]), np.asarray(one.pos_m), atol=1e-7)
+
+
+# rolling without slip, analytically: a sphere of radius R (centre o) touched by three
+# fingertip spheres of radius r; first-order motions, so the fit is exact to second order
+ROLL_R_M, TIP_R_M = 0.025, 0.01
+ROLL_DIRS = np.array([[1.0, 0.0, 0.2], [-0.5, 0.8, 0.1], [-0.5, -0.8, 0.3], [0.0, 0.0, 1.0]])
+ROLL_REL_TOL = 1e-3  # second-order terms of a 1e-3 rad step, relative to the step
+
+
+def _rolling_step(rng, d_obj_rad, d_pos_m):
+    """Tips moved by rolling the object by (d_pos_m, d_obj_rad), each turning by its own
+    random small rotation (the rolling constraint holds for any tip rotation)."""
+    o = np.array([0.01, -0.04, 0.126])
+    u = ROLL_DIRS / np.linalg.norm(ROLL_DIRS, axis=1, keepdims=True)
+    c0 = o + (ROLL_R_M + TIP_R_M) * u
+    contact = o + ROLL_R_M * u
+    d_tip = 1e-3 * rng.standard_normal((4, 3))
+    dc = d_pos_m + ROLL_R_M * np.cross(d_obj_rad, u) + TIP_R_M * np.cross(d_tip, u)
+    rot1 = np.stack([np.asarray(quat_to_mat(quat_from_rotvec(jnp.asarray(v)))) for v in d_tip])
+    return o, c0, contact, c0 + dc, rot1
+
+
+def test_rolling_motion_recovers_the_object_rolled_by_the_tips():
+    rng = np.random.default_rng(0)
+    d_obj, d_pos = np.array([1e-3, -4e-4, 2e-4]), np.array([2e-5, -1e-5, 3e-5])
+    o, c0, contact, c1, rot1 = _rolling_step(rng, d_obj, d_pos)
+    w = jnp.array([1.0, 1.0, 1.0, 0.0])  # three passive fingers; the fourth is ignored
+    c1 = c1.copy()
+    c1[3] += 0.01  # the active finger moves freely: it must not enter the fit
+    dp, dth = estimation.rolling_motion(jnp.asarray(c0), jnp.tile(jnp.eye(3), (4, 1, 1)), jnp.asarray(contact),
+                                        jnp.asarray(c1), jnp.asarray(rot1), w, jnp.asarray(o), 0.03)
+    np.testing.assert_allclose(np.asarray(dth), d_obj, atol=ROLL_REL_TOL * np.linalg.norm(d_obj))
+    np.testing.assert_allclose(np.asarray(dp), d_pos, atol=ROLL_REL_TOL * np.linalg.norm(d_obj) * ROLL_R_M)
+
+
+def test_rolling_odometry_sees_the_whole_turn_where_the_tip_centres_see_part():
+    """With the tips not turning, the tip centres' rigid motion is R / (R + r) of the
+    object's turn (the creep factor k absorbs it in "tips"); the rolling model reads it
+    whole, and the filter's prediction follows with k = 0."""
+    d_obj = np.array([0.0, 1e-3, 0.0])
+    o, c0, contact, _, _ = _rolling_step(np.random.default_rng(1), d_obj, np.zeros(3))
+    u = (c0 - o) / np.linalg.norm(c0 - o, axis=1, keepdims=True)
+    c1 = c0 + ROLL_R_M * np.cross(d_obj, u)  # the same step, the tips not turning
+    eye = jnp.tile(jnp.eye(3), (4, 1, 1))
+    valid = jnp.array([True, True, True, False])
+    cfg_roll, cfg_tips = load_config().estimator, load_config(overrides=["estimator.odometry=tips"]).estimator
+    p = params_mod.section_from_config(cfg_roll)
+    obs = Observation(in_contact=jnp.ones(4, bool), contact_pos_m=jnp.zeros((4, 3)), contact_normal=jnp.zeros((4, 3)),
+                      normal_force_n=jnp.zeros(4), object_pos_m=jnp.asarray(o), object_quat=jnp.array([1.0, 0, 0, 0]),
+                      vision_fresh=jnp.asarray(False), joint_pos_rad=jnp.zeros(17))
+    s0 = estimation.init(obs, p, 0)
+    turned = {}
+    for name, cfg in (("rolling", cfg_roll), ("tips", cfg_tips)):
+        s = estimation.predict(cfg, p, s0, estimation.OdometryInput(jnp.asarray(c0), eye, jnp.asarray(contact), valid))
+        s = estimation.predict(cfg, p, s, estimation.OdometryInput(jnp.asarray(c1), eye, jnp.asarray(contact), valid))
+        turned[name] = np.asarray(quat_to_rotvec(s.quat))
+    np.testing.assert_allclose(turned["rolling"], d_obj, atol=ROLL_REL_TOL * 1e-3)
+    assert turned["tips"][1] == pytest.approx(ROLL_R_M / (ROLL_R_M + TIP_R_M) * d_obj[1], rel=0.01)
