@@ -288,6 +288,13 @@ class EstimatorConfig(_Section):
     odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True,
                                    doc="initial std of the creep factors k (per palm axis)")
     odom_scale_walk_std: float = _field(1e-3, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
+    drift_pos_std_m: float = _field(1e-6, 0.0, 1e-3, traced=True,
+                                    doc="prior std of the object's slip on the grasp, per cycle (all four drift "
+                                        "std's 0: no drift state)")
+    drift_rot_std_rad: float = _field(3e-5, 0.0, 0.01, traced=True,
+                                      doc="prior std of the object's turn on the grasp, per cycle")
+    drift_pos_walk_std_m: float = _field(1e-7, 0.0, 1e-3, traced=True, doc="random walk of the slip rate per cycle")
+    drift_rot_walk_std_rad: float = _field(3e-6, 0.0, 0.01, traced=True, doc="random walk of the turn rate per cycle")
     gate_sigma: float = _field(0.0, 0.0, 100.0, traced=True,
                                doc="drop a vision frame whose innovation exceeds this many sigma (0: never)")
 

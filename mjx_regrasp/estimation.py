@@ -1,9 +1,10 @@
 """Object-state estimation: what the controller believes the object's pose is, fused from
 the hand's own sensing and the (noisy, biased, slow, late) vision pose.
 
-An error-state Kalman filter on the pose x = (p, R) in the palm frame and per-axis creep
-factors k (3,); error state delta = (dp, dtheta, dk, dp_ref, dtheta_ref) (15,), dtheta a
-palm-frame rotation vector (R_true = exp(dtheta) R_est):
+An error-state Kalman filter on the pose x = (p, R) in the palm frame, per-axis creep
+factors k (3,) and drift rates (v_p, v_theta) (3 + 3,: the object's slip on the grasp per
+cycle); error state delta = (dp, dtheta, dk, dv_p, dv_theta, dp_ref, dtheta_ref) (21,),
+dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
 
   prediction (every cycle): the object's motion (R_o = exp(w), t_o) that the passive fingers
       gave it between the last cycle and this one (`odometry`):
@@ -17,11 +18,14 @@ palm-frame rotation vector (R_true = exp(dtheta) R_est):
       when the tips (radius r) do not turn themselves (0.71 for the default grasp; the
       creep factors below absorb it); "contacts": the same fit of the contact points (their
       3 mm tactile noise moves the fit); "none", a constant pose. Each palm axis of the
-      rotation is scaled by (1 + k_i): R <- exp((1 + k) * w) R.
+      rotation is scaled by (1 + k_i) and the drift added: R <- exp((1 + k) * w + v_theta) R,
+      p <- p + ... + v_p.
       Only fingers reported in contact in both cycles take part, at least three (else the
       pose is held), and none while the fixture holds the object. P <- F P F^T + Q,
-      F = I + diag(w) in the (dtheta, dk) block, Q = diag(odom_pos_std^2 I3,
-      odom_rot_std^2 I3, odom_scale_walk_std^2 I3, 0): the per-cycle error of that model
+      F = I + diag(w) in the (dtheta, dk) block and I in the (dp, dv_p) and (dtheta,
+      dv_theta) blocks, Q = diag(odom_pos_std^2 I3, odom_rot_std^2 I3,
+      odom_scale_walk_std^2 I3, drift_pos_walk_std^2 I3, drift_rot_walk_std^2 I3, 0): the
+      per-cycle error of that model
       (uneven creep, FK noise), white by assumption.
       Why k: the fingertips roll and creep on the object, so the grasp's rigid motion is not
       the object's. Measured on the default grasp (one visit, per cycle, log_every=1): the
@@ -34,7 +38,12 @@ palm-frame rotation vector (R_true = exp(dtheta) R_est):
       model reads the turn whole (per cycle against the true object, 4 episodes: 1.006 of
       it in MOVE, against 0.77 for "tips"), so k is left with the residual: MuJoCo's soft
       friction lets the object slip on the tips under its weight (0.2-0.3 mm/s,
-      scripts/hold_creep.py), which no odometry of the hand can see (docs/results.md).
+      scripts/hold_creep.py), which no odometry of the hand can see: the residual
+      accumulates as a drift (7e-3 rad per axis over 100 cycles, where a white residual of
+      the same size would give 1.2e-3; scripts/odometry_check.py), 10 times less with
+      MuJoCo's friction stiffened (sim.impratio = 100). Hence the drift rates, a slowly
+      wandering slip per cycle that vision observes (docs/results.md: case a's worst
+      position error 1.1 -> 0.6 mm with them).
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
       (L = noise.vision_latency_cycles, the latency the filter is built for), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the
@@ -84,9 +93,9 @@ from .spatial import quat_conj, quat_from_mat, quat_from_rotvec, quat_mul, quat_
 ODOMETRY = ("contacts", "tips", "rolling", "none")
 MIN_ODOMETRY_POINTS = 3  # a rigid motion in 3-D needs three non-collinear points
 # the error state's blocks
-P_, TH, K_, P_REF, TH_REF = (slice(i, i + 3) for i in range(0, 15, 3))
-N_ERR = 15
-N_NOW = 9  # p, theta, k: the part that moves (the clone is a copy of its first 6)
+P_, TH, K_, VP, VTH, P_REF, TH_REF = (slice(i, i + 3) for i in range(0, 21, 3))
+N_ERR = 21
+N_NOW = 15  # p, theta, k, the drift rates: the part that moves (the clone is a copy of its first 6)
 # |k| limit: the object turns between 0.5 and 1.5 times the grasp on each axis. Unbounded,
 # k fitted a spurious turn of the tips (k_z -> -1.4 in a noisy episode: the prediction then
 # turned against the tips, the controller chased it, and the error oscillated to 0.03 rad)
@@ -109,9 +118,11 @@ class EstimatorState(NamedTuple):
     pos_m: jax.Array  # (3,) palm frame
     quat: jax.Array  # (4,) w x y z, object -> palm
     odom_scale: jax.Array  # (3,) k: per palm axis, the object turns (1 + k) times the grasp
+    drift_pos_m: jax.Array  # (3,) the object's slip on the grasp per cycle (m), palm frame
+    drift_rot_rad: jax.Array  # (3,) its turn on the grasp per cycle (rad), palm frame
     ref_pos_m: jax.Array  # (3,) the pose at release (the present pose until then)
     ref_quat: jax.Array  # (4,)
-    cov: jax.Array  # (15, 15) error-state covariance (m^2, rad^2, 1)
+    cov: jax.Array  # (21, 21) error-state covariance (m^2, rad^2, 1, m^2, rad^2, m^2, rad^2)
     prev_points_m: jax.Array  # (4, 3) the odometry points of the last cycle
     prev_valid: jax.Array  # (4,) bool
     prev_rot: jax.Array  # (4, 3, 3) the distal orientations of the last cycle (rolling odometry)
@@ -133,8 +144,9 @@ def init(obs: Observation, p: EstimatorParams, latency_cycles: int) -> Estimator
     """Start at the first vision frame, with the vision's own uncertainty."""
     n = latency_cycles + 1
     cov = jnp.diag(jnp.concatenate([jnp.full(3, p.vision_pos_std_m**2), jnp.full(3, p.vision_rot_std_rad**2),
-                                    jnp.full(3, p.odom_scale_std**2)]))
+                                    _moving_prior(p)]))
     return EstimatorState(pos_m=obs.object_pos_m, quat=obs.object_quat, odom_scale=jnp.zeros(3),
+                          drift_pos_m=jnp.zeros(3), drift_rot_rad=jnp.zeros(3),
                           ref_pos_m=obs.object_pos_m, ref_quat=obs.object_quat, cov=_clone(cov),
                           prev_points_m=jnp.zeros((4, 3)), prev_valid=jnp.zeros(4, bool),
                           prev_rot=jnp.tile(jnp.eye(3), (4, 1, 1)), prev_contact_m=jnp.zeros((4, 3)),
@@ -192,18 +204,21 @@ def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: Od
                                  s.pos_m, ROLLING_LENGTH_M)
         enough = enough & jnp.all(jnp.isfinite(w)) & jnp.all(jnp.isfinite(dpos))
         w = jnp.where(enough, w, 0.0)
-        rq = quat_from_rotvec((1.0 + s.odom_scale) * w)
-        pos = jnp.where(enough, s.pos_m + dpos, s.pos_m)
+        rq = quat_from_rotvec((1.0 + s.odom_scale) * w + jnp.where(enough, s.drift_rot_rad, 0.0))
+        pos = jnp.where(enough, s.pos_m + dpos + s.drift_pos_m, s.pos_m)
     else:
         r, ca, cb = kabsch(s.prev_points_m, points, wts)
         enough = enough & jnp.all(jnp.isfinite(r))
         w = jnp.where(enough, quat_to_rotvec(quat_from_mat(jnp.where(enough, r, jnp.eye(3)))), 0.0)
         rq = quat_from_rotvec((1.0 + s.odom_scale) * w)  # k stays within +-MAX_CREEP (correct)
-        pos = jnp.where(enough, quat_to_mat(rq) @ (s.pos_m - ca) + cb, s.pos_m)
+        pos = jnp.where(enough, quat_to_mat(rq) @ (s.pos_m - ca) + cb + s.drift_pos_m, s.pos_m)
+        rq = unit(quat_mul(quat_from_rotvec(jnp.where(enough, s.drift_rot_rad, 0.0)), rq))
     quat = unit(quat_mul(rq, s.quat))
-    f = jnp.eye(N_ERR).at[TH, K_].set(jnp.diag(w))
+    on = enough.astype(w.dtype)
+    f = jnp.eye(N_ERR).at[TH, K_].set(jnp.diag(w)).at[P_, VP].set(on * jnp.eye(3)).at[TH, VTH].set(on * jnp.eye(3))
     q = jnp.concatenate([jnp.full(3, p.odom_pos_std_m**2), jnp.full(3, p.odom_rot_std_rad**2),
-                         jnp.full(3, p.odom_scale_walk_std**2), jnp.zeros(6)])
+                         jnp.full(3, p.odom_scale_walk_std**2), jnp.full(3, p.drift_pos_walk_std_m**2),
+                         jnp.full(3, p.drift_rot_walk_std_rad**2), jnp.zeros(6)])
     prev = odo.centres_m if cfg.odometry == "rolling" else points
     return s._replace(pos_m=pos, quat=quat, cov=f @ s.cov @ f.T + jnp.diag(q), prev_points_m=prev,
                       prev_valid=odo.valid, prev_rot=odo.rot, prev_contact_m=odo.contact_m, odom_rotvec_rad=w)
@@ -227,6 +242,7 @@ def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax
     shift_q = lambda q: unit(quat_mul(dq, q))  # noqa: E731
     k_new = jnp.clip(s.odom_scale + delta[K_], -MAX_CREEP, MAX_CREEP)
     return s._replace(pos_m=s.pos_m + delta[P_], quat=shift_q(s.quat), odom_scale=k_new,
+                      drift_pos_m=s.drift_pos_m + delta[VP], drift_rot_rad=s.drift_rot_rad + delta[VTH],
                       ref_pos_m=s.ref_pos_m + delta[P_REF],
                       ref_quat=unit(quat_mul(quat_from_rotvec(delta[TH_REF]), s.ref_quat)), cov=cov,
                       hist_pos_m=s.hist_pos_m + delta[P_], hist_quat=jax.vmap(shift_q)(s.hist_quat),
@@ -234,10 +250,16 @@ def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax
                       frames_gated=s.frames_gated + (fresh & ~accept).astype(jnp.int32))
 
 
+def _moving_prior(p: EstimatorParams) -> jax.Array:
+    """The prior variances of k and the drift rates (9,)."""
+    return jnp.concatenate([jnp.full(3, p.odom_scale_std**2), jnp.full(3, p.drift_pos_std_m**2),
+                            jnp.full(3, p.drift_rot_std_rad**2)])
+
+
 def _clone(cov: jax.Array) -> jax.Array:
-    """The (15, 15) covariance with the reference a copy of the present pose (its blocks
-    those of the pose's), from the covariance's present part (p, theta, k)."""
-    t = jnp.concatenate([jnp.eye(N_NOW), jnp.eye(6, N_NOW)])  # [p, th, k, p_ref, th_ref] <- [p, th, k]
+    """The (21, 21) covariance with the reference a copy of the present pose (its blocks
+    those of the pose's), from the covariance's present part (p, theta, k, v_p, v_theta)."""
+    t = jnp.concatenate([jnp.eye(N_NOW), jnp.eye(6, N_NOW)])  # [now, p_ref, th_ref] <- now
     return t @ cov[:N_NOW, :N_NOW] @ t.T
 
 
@@ -258,10 +280,11 @@ def calibrate(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, obs: 
         else prior
     pos = s.anchor_pos_m + mean[:3]
     quat = unit(quat_mul(quat_from_rotvec(mean[3:]), s.anchor_quat))
-    cov = jnp.diag(jnp.concatenate([jnp.repeat(var / jnp.maximum(n, 1), 3), jnp.full(3, p.odom_scale_std**2)]))
+    cov = jnp.diag(jnp.concatenate([jnp.repeat(var / jnp.maximum(n, 1), 3), _moving_prior(p)]))
     return s._replace(pos_m=pos, quat=quat, ref_pos_m=pos, ref_quat=quat, cov=_clone(cov),
                       hist_pos_m=jnp.broadcast_to(pos, s.hist_pos_m.shape),
                       hist_quat=jnp.broadcast_to(quat, s.hist_quat.shape), odom_scale=jnp.zeros(3),
+                      drift_pos_m=jnp.zeros(3), drift_rot_rad=jnp.zeros(3),
                       frame_mean=mean, frame_m2=m2, frame_n=n, vision_var=var,
                       frames_used=s.frames_used + fresh.astype(jnp.int32))
 

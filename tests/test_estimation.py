@@ -29,9 +29,12 @@ def _turn(t):
     return TURN_RAD / 4 * (k + ramp * ramp * (3 - 2 * ramp))
 
 
-def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0, 0.0), rate_every=1, latency=0):
+def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0, 0.0), rate_every=1, latency=0,
+           slip_rad=(0.0, 0.0, 0.0)):
     """Per cycle: the true pose, the tips (rotating TIP_SHARE of the turn about the object
-    centre), and the frame delivered (noisy, biased, every `rate_every` cycles, `latency` late)."""
+    centre), and the frame delivered (noisy, biased, every `rate_every` cycles, `latency` late).
+    `slip_rad`: after release the object also turns on the grasp by this much per cycle (palm
+    frame), which the tips do not see."""
     rng = np.random.default_rng(seed)
     bias_pos, bias_rot = np.asarray(bias_pos), np.asarray(bias_rot)
     p0 = np.array([0.01, -0.04, 0.126])
@@ -41,7 +44,8 @@ def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0,
     captured = []
     for t in range(CYCLES):
         th = _turn(t)
-        q = np.asarray(quat_mul(quat_from_rotvec(jnp.asarray(axis * th)), jnp.asarray(q0)))
+        slip = quat_from_rotvec(jnp.asarray(np.asarray(slip_rad) * max(t - HELD, 0)))
+        q = np.asarray(quat_mul(slip, quat_mul(quat_from_rotvec(jnp.asarray(axis * th)), jnp.asarray(q0))))
         true_p.append(p0)
         true_q.append(q)
         r_tip = np.asarray(quat_to_mat(quat_from_rotvec(jnp.asarray(axis * th * TIP_SHARE))))
@@ -132,6 +136,33 @@ def test_without_odometry_the_same_turn_lags():
     _, er_with = _errors(world, _run(world))
     _, er_none = _errors(world, _run(world, ["estimator.odometry=none"]))
     assert er_none[HELD:].max() > 3 * er_with[HELD:].max()
+
+
+SLIP_RAD = (1e-4, 0.0, -5e-5)  # per cycle: MuJoCo's soft-friction creep is of this size (docs/results.md)
+NO_DRIFT = ["estimator.drift_pos_std_m=0", "estimator.drift_rot_std_rad=0", "estimator.drift_pos_walk_std_m=0",
+            "estimator.drift_rot_walk_std_rad=0"]
+
+
+# with the drift state, the last 100 cycles' RMS error was 0.77 and 0.88 of the error
+# without it (seeds 0 and 1, when the test was written): the per-cycle odometry noise
+# (3e-4 rad) already lets the filter follow a slip this slow, so the gain is modest here
+DRIFT_RMS_RATIO = 0.95
+DRIFT_ATOL_RAD = 0.5 * float(np.linalg.norm(SLIP_RAD))  # 300 cycles of 0.01 rad frames
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_steady_slip_on_the_grasp_is_learned_as_a_drift_rate(seed):
+    """The object turns on the grasp at a constant rate the tips cannot see: the drift state
+    learns the rate from vision, and its estimate stays closer to the truth than without it."""
+    world = _world(seed, 1e-3, 0.01, slip_rad=SLIP_RAD)
+    out = _run(world)
+    _, er = _errors(world, out)
+    off = _run(world, NO_DRIFT)
+    _, er_off = _errors(world, off)
+    late = slice(CYCLES - 100, None)
+    assert np.sqrt((er[late] ** 2).mean()) < DRIFT_RMS_RATIO * np.sqrt((er_off[late] ** 2).mean())
+    np.testing.assert_allclose(np.asarray(out[0].drift_rot_rad), SLIP_RAD, atol=DRIFT_ATOL_RAD)
+    assert not np.any(np.asarray(off[0].drift_rot_rad))  # all four std's 0: the rate stays zero
 
 
 def test_constant_vision_bias_is_not_observable():
