@@ -39,7 +39,8 @@ def main(argv=None) -> None:
     odom = log["odom_rotvec_rad"][:, 1:]
     phase = log["phase"][0, 1:]
     print(f"odometry {cfg.estimator.odometry}, {a.episodes} episodes, {wall:.0f} s; per cycle, palm frame")
-    print("phase     cycles  |true| sum rad  |odom| sum rad  gain  residual rms/cycle rad  residual mean/cycle (x, y, z)")
+    print("phase     cycles  |true| sum rad  |odom| sum rad  gain  residual rms/cycle rad"
+          "  residual mean/cycle (x, y, z)")
     for k in (gait.SETTLE, gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP):
         sel = phase == k
         if not sel.any():
@@ -48,9 +49,9 @@ def main(argv=None) -> None:
         r = o - t
         gain = (o * t).sum() / max((t * t).sum(), 1e-30)  # the share of the true motion the odometry reads
         mean = ", ".join(f"{v:+.1e}" for v in r.mean((0, 1)))
+        rms = np.sqrt((r ** 2).sum(-1).mean())
         print(f"{gait.PHASES[k]:8s} {sel.sum():7d}  {np.linalg.norm(t, axis=-1).sum(1).mean():14.4f}"
-              f"  {np.linalg.norm(o, axis=-1).sum(1).mean():14.4f}  {gain:4.2f}  {np.sqrt((r ** 2).sum(-1).mean()):22.1e}"
-              f"  ({mean})")
+              f"  {np.linalg.norm(o, axis=-1).sum(1).mean():14.4f}  {gain:4.2f}  {rms:22.1e}  ({mean})")
     r = (odom - true)[:, SKIP_CYCLES:]
     c = np.cumsum(r, axis=1)
     white = np.sqrt((r ** 2).mean())
