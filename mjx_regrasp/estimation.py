@@ -2,7 +2,7 @@
 the hand's own sensing and the (noisy, biased, slow, late) vision pose.
 
 An error-state Kalman filter on the pose x = (p, R) in the palm frame, per-axis creep
-factors k (3,) and drift rates (v_p, v_theta) (3 + 3,: the object's slip on the grasp per
+factors k (3,) and drift rates v_p (3,), v_theta (3,) (the object's slip on the grasp per
 cycle); error state delta = (dp, dtheta, dk, dv_p, dv_theta, dp_ref, dtheta_ref) (21,),
 dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
 
@@ -25,8 +25,7 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       F = I + diag(w) in the (dtheta, dk) block and I in the (dp, dv_p) and (dtheta,
       dv_theta) blocks, Q = diag(odom_pos_std^2 I3, odom_rot_std^2 I3,
       odom_scale_walk_std^2 I3, drift_pos_walk_std^2 I3, drift_rot_walk_std^2 I3, 0): the
-      per-cycle error of that model
-      (uneven creep, FK noise), white by assumption.
+      per-cycle error of that model (uneven creep, FK noise), white by assumption.
       Why k: the fingertips roll and creep on the object, so the grasp's rigid motion is not
       the object's. Measured on the default grasp (one visit, per cycle, log_every=1): the
       fingertip centres' rotation about the turning axis (palm y) is 0.79 of the object's
@@ -192,7 +191,7 @@ def rolling_motion(prev_centres, prev_rot, prev_contact, centres, rot, w, origin
 def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: OdometryInput) -> EstimatorState:
     """Carry the pose by the motion of the valid fingers since the last cycle ("tips",
     "contacts": the rigid motion of their points; "rolling": the object rolled by the
-    fingertips), its rotation scaled by (1 + k)."""
+    fingertips), its rotation scaled by (1 + k), the drift rates added."""
     points = odo.contact_m if cfg.odometry == "contacts" else odo.centres_m
     both = odo.valid & s.prev_valid
     enough = both.sum() >= MIN_ODOMETRY_POINTS
@@ -219,8 +218,7 @@ def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: Od
     q = jnp.concatenate([jnp.full(3, p.odom_pos_std_m**2), jnp.full(3, p.odom_rot_std_rad**2),
                          jnp.full(3, p.odom_scale_walk_std**2), jnp.full(3, p.drift_pos_walk_std_m**2),
                          jnp.full(3, p.drift_rot_walk_std_rad**2), jnp.zeros(6)])
-    prev = odo.centres_m if cfg.odometry == "rolling" else points
-    return s._replace(pos_m=pos, quat=quat, cov=f @ s.cov @ f.T + jnp.diag(q), prev_points_m=prev,
+    return s._replace(pos_m=pos, quat=quat, cov=f @ s.cov @ f.T + jnp.diag(q), prev_points_m=points,
                       prev_valid=odo.valid, prev_rot=odo.rot, prev_contact_m=odo.contact_m, odom_rotvec_rad=w)
 
 
