@@ -87,7 +87,7 @@ import jax.numpy as jnp
 from .config import EstimatorConfig
 from .observation import Observation
 from .params import EstimatorParams
-from .spatial import quat_conj, quat_from_mat, quat_from_rotvec, quat_mul, quat_to_mat, quat_to_rotvec, unit
+from .spatial import quat_conj, quat_from_mat, quat_from_rotvec, quat_mul, quat_to_mat, quat_to_rotvec, skew, unit
 
 ODOMETRY = ("contacts", "tips", "rolling", "none")
 MIN_ODOMETRY_POINTS = 3  # a rigid motion in 3-D needs three non-collinear points
@@ -179,10 +179,8 @@ def rolling_motion(prev_centres, prev_rot, prev_contact, centres, rot, w, origin
     dc = centres - prev_centres
     dth_tip = jax.vmap(lambda a, b: quat_to_rotvec(quat_from_mat(b @ a.T)))(prev_rot, rot)
     b = dc + jnp.cross(dth_tip, prev_contact - prev_centres)  # (n, 3) the tip's material at the contact
-    r = (prev_contact - origin) / length_m
-    skew = jnp.stack([jnp.zeros_like(r[:, 0]), -r[:, 2], r[:, 1], r[:, 2], jnp.zeros_like(r[:, 0]), -r[:, 0],
-                      -r[:, 1], r[:, 0], jnp.zeros_like(r[:, 0])], -1).reshape(-1, 3, 3)
-    a = jnp.concatenate([jnp.broadcast_to(jnp.eye(3), skew.shape), -skew], axis=-1)  # (n, 3, 6)
+    lever = skew((prev_contact - origin) / length_m)
+    a = jnp.concatenate([jnp.broadcast_to(jnp.eye(3), lever.shape), -lever], axis=-1)  # (n, 3, 6)
     normal = jnp.einsum("n,nki,nkj->ij", w, a, a) + 1e-9 * jnp.eye(6)
     x = jnp.linalg.solve(normal, jnp.einsum("n,nki,nk->i", w, a, b))
     return x[:3], x[3:] / length_m
@@ -203,15 +201,16 @@ def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: Od
                                  s.pos_m, ROLLING_LENGTH_M)
         enough = enough & jnp.all(jnp.isfinite(w)) & jnp.all(jnp.isfinite(dpos))
         w = jnp.where(enough, w, 0.0)
-        rq = quat_from_rotvec((1.0 + s.odom_scale) * w + jnp.where(enough, s.drift_rot_rad, 0.0))
-        pos = jnp.where(enough, s.pos_m + dpos + s.drift_pos_m, s.pos_m)
+        moved = s.pos_m + dpos
     else:
         r, ca, cb = kabsch(s.prev_points_m, points, wts)
         enough = enough & jnp.all(jnp.isfinite(r))
         w = jnp.where(enough, quat_to_rotvec(quat_from_mat(jnp.where(enough, r, jnp.eye(3)))), 0.0)
-        rq = quat_from_rotvec((1.0 + s.odom_scale) * w)  # k stays within +-MAX_CREEP (correct)
-        pos = jnp.where(enough, quat_to_mat(rq) @ (s.pos_m - ca) + cb + s.drift_pos_m, s.pos_m)
-        rq = unit(quat_mul(quat_from_rotvec(jnp.where(enough, s.drift_rot_rad, 0.0)), rq))
+        # the centres' motion carries the pose about their centroid (k stays within +-MAX_CREEP)
+        moved = quat_to_mat(quat_from_rotvec((1.0 + s.odom_scale) * w)) @ (s.pos_m - ca) + cb
+    # the grasp's rotation scaled by (1 + k), plus the slip rates while the grasp carries the object
+    rq = quat_from_rotvec((1.0 + s.odom_scale) * w + jnp.where(enough, s.drift_rot_rad, 0.0))
+    pos = jnp.where(enough, moved + s.drift_pos_m, s.pos_m)
     quat = unit(quat_mul(rq, s.quat))
     on = enough.astype(w.dtype)
     f = jnp.eye(N_ERR).at[TH, K_].set(jnp.diag(w)).at[P_, VP].set(on * jnp.eye(3)).at[TH, VTH].set(on * jnp.eye(3))

@@ -19,13 +19,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from .spatial import skew
+
 OBJECTIVES = ("hierarchical", "superposition", "manipulability", "stability")
-
-
-def skew(v: jax.Array) -> jax.Array:
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    o = jnp.zeros_like(x)
-    return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
 
 
 def centroid(points: jax.Array, mask: jax.Array) -> jax.Array:

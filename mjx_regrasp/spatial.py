@@ -17,6 +17,13 @@ def clip_norm(v: jax.Array, limit) -> jax.Array:
     return v * jnp.minimum(1.0, limit / jnp.maximum(norm, 1e-12))
 
 
+def skew(v: jax.Array) -> jax.Array:
+    """[v]_x (..., 3, 3): skew(v) @ u = cross(v, u)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    o = jnp.zeros_like(x)
+    return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
+
+
 def quat_to_mat(q: jax.Array) -> jax.Array:
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return jnp.stack(
