@@ -64,6 +64,12 @@ def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0,
             np.array(fresh))
 
 
+def _point_tips(pts, valid):
+    """The synthetic tips are points (no orientation, touching at their centres): every
+    odometry model then reads the rigid motion of the points."""
+    return estimation.OdometryInput(centres_m=pts, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=pts, valid=valid)
+
+
 def _run(world, overrides=(), latency=0):
     cfg = load_config(overrides=list(overrides))
     p = params_mod.section_from_config(cfg.estimator)
@@ -78,11 +84,7 @@ def _run(world, overrides=(), latency=0):
     def body(s, x):
         o, pts, t = x
         holding = t < HELD
-        # the synthetic tips are points (no orientation, touching at their centres): every
-        # odometry model then reads the rigid motion of the three points
-        odo = estimation.OdometryInput(centres_m=pts, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=pts,
-                                       valid=valid & ~holding)
-        s = estimation.step(cfg.estimator, p, s, o, odo, holding)
+        s = estimation.step(cfg.estimator, p, s, o, _point_tips(pts, valid & ~holding), holding)
         return s, (s.pos_m, s.quat, s.odom_scale, s.ref_pos_m, s.ref_quat)
 
     return jax.jit(lambda s0: jax.lax.scan(body, s0, (obs, jnp.asarray(tips), jnp.arange(CYCLES))))(s0)
@@ -224,10 +226,8 @@ def test_step_is_the_same_under_vmap_and_jit():
     s = estimation.init(obs, p, 0)
     pts = jnp.stack([jnp.asarray(world[2][49]), jnp.asarray(world[2][50])])
     valid = jnp.ones(4, bool)
-    odo = lambda x: estimation.OdometryInput(centres_m=x, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=x,  # noqa: E731
-                                             valid=valid)
-    one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, odo(x), jnp.asarray(False)))(s, pts[1])
-    both = jax.vmap(lambda x: estimation.step(cfg, p, s, obs, odo(x), jnp.asarray(False)))(pts)
+    one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False)))(s, pts[1])
+    both = jax.vmap(lambda x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False)))(pts)
     np.testing.assert_allclose(np.asarray(both.pos_m[1]), np.asarray(one.pos_m), atol=1e-7)
 
 
