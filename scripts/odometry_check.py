@@ -22,7 +22,6 @@ from mjx_regrasp.runtime import enable_compilation_cache
 from mjx_regrasp.spatial import quat_conj, quat_mul, quat_to_rotvec
 
 WINDOWS = (10, 100, 400)  # cycles
-SKIP_CYCLES = 80  # the fixture and the first SETTLE cycles (no odometry while held)
 
 
 def main(argv=None) -> None:
@@ -52,7 +51,8 @@ def main(argv=None) -> None:
         rms = np.sqrt((r ** 2).sum(-1).mean())
         print(f"{gait.PHASES[k]:8s} {sel.sum():7d}  {np.linalg.norm(t, axis=-1).sum(1).mean():14.4f}"
               f"  {np.linalg.norm(o, axis=-1).sum(1).mean():14.4f}  {gain:4.2f}  {rms:22.1e}  ({mean})")
-    r = (odom - true)[:, SKIP_CYCLES:]
+    sch = gait.schedule(cfg)
+    r = (odom - true)[:, sch.fixed + sch.settle:]  # from the gait's first visit on
     c = np.cumsum(r, axis=1)
     white = np.sqrt((r ** 2).mean())
     for n in WINDOWS:
