@@ -51,6 +51,24 @@ def main(argv=None) -> None:
         rms = np.sqrt((r ** 2).sum(-1).mean())
         print(f"{gait.PHASES[k]:8s} {sel.sum():7d}  {np.linalg.norm(t, axis=-1).sum(1).mean():14.4f}"
               f"  {np.linalg.norm(o, axis=-1).sum(1).mean():14.4f}  {gain:4.2f}  {rms:22.1e}  ({mean})")
+    # per finger visit: the residual summed over each phase of the visit (a slip of the
+    # passive fingers over the object reads as a turn that is not there)
+    active = log["active"][0, 1:]
+    cpt = log["contact_obj_m"][:, 1:]  # true contact points in the object frame
+    print("visit (active finger)  phase     cycles  |true| turn rad  |accumulated residual| rad (mean, max over "
+          "episodes)  the passive contacts' slide on the object over the phase, mm (per finger, mean)")
+    for f in dict.fromkeys(active[active >= 0].tolist()):
+        for k in (gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP):
+            sel = (phase == k) & (active == f)
+            if not sel.any():
+                continue
+            acc = np.linalg.norm((odom - true)[:, sel].sum(1), axis=-1)
+            ts = np.nonzero(sel)[0]
+            slide = np.linalg.norm(cpt[:, ts[-1]] - cpt[:, ts[0]], axis=-1).mean(0) * 1e3
+            slide = "  ".join("-" if i == f else f"{v:.2f}" for i, v in enumerate(slide))
+            turn = np.linalg.norm(true[:, sel].sum(1), axis=-1).mean()
+            print(f"{f:21d}  {gait.PHASES[k]:8s} {sel.sum():7d}  {turn:15.4f}  {acc.mean():.4f}, {acc.max():.4f}"
+                  f"{'':44s}{slide}")
     sch = gait.schedule(cfg)
     r = (odom - true)[:, sch.fixed + sch.settle:]  # from the gait's first visit on
     c = np.cumsum(r, axis=1)
