@@ -4,6 +4,7 @@
 # all cores around the batched controller, the faster CPU backend, the same statistics as
 # MJX; on a GPU: IMPL=warp N=256 N_E=256, benchmarks/plans/sensing.sh).
 # Usage: bash scripts/sensing_targets.sh OUTDIR [CASE ...]   (default: every case)
+# EXTRA="--set KEY=VALUE ..." is added to every case (e.g. another physics or estimator setting).
 set -euo pipefail
 OUT=${1:?OUTDIR}; shift
 MJX=${MJX:-.venv/bin/mjx-regrasp}
@@ -32,6 +33,7 @@ for c in "${names[@]}"; do
   rm -rf "${OUT:?}/$c"
   start=$(date +%s)
   # shellcheck disable=SC2086
-  $MJX episode --out "$OUT/$c" --set sim.impl="$IMPL" --set episode.batch="$n" ${CASES[$c]} 2>&1 | grep -v Warning | tail -4
+  $MJX episode --out "$OUT/$c" --set sim.impl="$IMPL" --set episode.batch="$n" ${CASES[$c]} ${EXTRA:-} 2>&1 \
+    | grep -v Warning | tail -4
   echo "case $c: $n episodes, $(( $(date +%s) - start )) s" | tee -a "$OUT/times.txt"
 done
