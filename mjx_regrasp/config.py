@@ -118,7 +118,9 @@ class SimConfig(_Section):
     solver_iterations: int = _field(20, 1, 200)
     ls_iterations: int = _field(10, 1, 100)
     cone: str = _field("elliptic", choices=("elliptic", "pyramidal"), doc="friction cone (MuJoCo option)")
-    impratio: float = _field(10.0, 1.0, 100.0, doc="frictional-to-normal impedance ratio (MuJoCo option)")
+    impratio: float = _field(100.0, 1.0, 100.0, doc="frictional-to-normal impedance ratio (MuJoCo option); 100: a "
+                                                    "contact below its friction limit creeps a tenth as much as at "
+                                                    "10 (docs/results.md, case a's orientation error)")
     contacts_per_world: int = _field(24, 1, 512, doc="warp: contact slots per episode")
     constraints_per_world: int = _field(192, 1, 4096, doc="warp: constraint rows per episode")
     cpu_opt_level: int = _field(1, 0, 3, doc="LLVM optimisation level of XLA's CPU backend for an episode's "
@@ -283,18 +285,18 @@ class EstimatorConfig(_Section):
     vision_pos_std_min_m: float = _field(1e-5, 0.0, 0.1, lo_open=True, traced=True,
                                          doc="floor of the measured vision noise")
     vision_rot_std_min_rad: float = _field(1e-4, 0.0, 1.0, lo_open=True, traced=True)
-    odom_pos_std_m: float = _field(1e-5, 0.0, 0.01, lo_open=True, traced=True, doc="per cycle")
-    odom_rot_std_rad: float = _field(3e-4, 0.0, 0.1, lo_open=True, traced=True, doc="per cycle")
+    odom_pos_std_m: float = _field(3e-6, 0.0, 0.01, lo_open=True, traced=True, doc="per cycle")
+    odom_rot_std_rad: float = _field(3e-5, 0.0, 0.1, lo_open=True, traced=True, doc="per cycle")
     odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True,
                                    doc="initial std of the creep factors k (per palm axis)")
     odom_scale_walk_std: float = _field(1e-3, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
-    drift_pos_std_m: float = _field(1e-6, 0.0, 1e-3, traced=True,
+    drift_pos_std_m: float = _field(0.0, 0.0, 1e-3, traced=True,
                                     doc="prior std of the object's slip on the grasp, per cycle (all four drift "
                                         "std's 0: no drift state)")
-    drift_rot_std_rad: float = _field(3e-5, 0.0, 0.01, traced=True,
+    drift_rot_std_rad: float = _field(0.0, 0.0, 0.01, traced=True,
                                       doc="prior std of the object's turn on the grasp, per cycle")
-    drift_pos_walk_std_m: float = _field(1e-7, 0.0, 1e-3, traced=True, doc="random walk of the slip rate per cycle")
-    drift_rot_walk_std_rad: float = _field(3e-6, 0.0, 0.01, traced=True, doc="random walk of the turn rate per cycle")
+    drift_pos_walk_std_m: float = _field(0.0, 0.0, 1e-3, traced=True, doc="random walk of the slip rate per cycle")
+    drift_rot_walk_std_rad: float = _field(0.0, 0.0, 0.01, traced=True, doc="random walk of the turn rate per cycle")
     gate_sigma: float = _field(0.0, 0.0, 100.0, traced=True,
                                doc="drop a vision frame whose innovation exceeds this many sigma (0: never)")
 

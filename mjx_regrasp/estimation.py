@@ -41,8 +41,9 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       accumulates as a drift (7e-3 rad per axis over 100 cycles, where a white residual of
       the same size would give 1.2e-3; scripts/odometry_check.py), 10 times less with
       MuJoCo's friction stiffened (sim.impratio = 100). Hence the drift rates, a slowly
-      wandering slip per cycle that vision observes (docs/results.md: case a's worst
-      position error 1.1 -> 0.6 mm with them).
+      wandering slip per cycle that vision observes (docs/results.md: at impratio 10, case
+      a's worst position error 1.1 -> 0.6 mm with them). They are off by default: the
+      default friction is the stiff one (impratio 100), where they only add noise.
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
       (L = noise.vision_latency_cycles, the latency the filter is built for), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the

@@ -18,7 +18,7 @@
 <mujoco model="regrasp_scene">
   <include file="shadow_e3m5_right.xml"/>
 
-  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="10"
+  <option timestep="0.002" integrator="implicitfast" cone="elliptic" impratio="100"
           iterations="20" ls_iterations="10" gravity="0 0 -9.81"/>
 
   <visual>

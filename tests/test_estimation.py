@@ -140,9 +140,14 @@ def test_without_odometry_the_same_turn_lags():
     assert er_none[HELD:].max() > 3 * er_with[HELD:].max()
 
 
-SLIP_RAD = (1e-4, 0.0, -5e-5)  # per cycle: MuJoCo's soft-friction creep is of this size (docs/results.md)
-NO_DRIFT = ["estimator.drift_pos_std_m=0", "estimator.drift_rot_std_rad=0", "estimator.drift_pos_walk_std_m=0",
-            "estimator.drift_rot_walk_std_rad=0"]
+SLIP_RAD = (1e-4, 0.0, -5e-5)  # per cycle: MuJoCo's soft-friction creep at impratio 10 (docs/results.md)
+# the settings for creeping contacts (sim.impratio = 10, the default until the eleventh session):
+# the odometry's per-cycle noise and the drift states on; the default (impratio 100) has them off
+CREEPING = ["estimator.odom_rot_std_rad=3e-4", "estimator.odom_pos_std_m=1e-5"]
+DRIFT = [*CREEPING, "estimator.drift_pos_std_m=1e-6", "estimator.drift_rot_std_rad=3e-5",
+         "estimator.drift_pos_walk_std_m=1e-7", "estimator.drift_rot_walk_std_rad=3e-6"]
+NO_DRIFT = [*CREEPING, "estimator.drift_pos_std_m=0", "estimator.drift_rot_std_rad=0",
+            "estimator.drift_pos_walk_std_m=0", "estimator.drift_rot_walk_std_rad=0"]
 
 
 # with the drift state, the last 100 cycles' RMS error was 0.77 of the error without it
@@ -156,7 +161,7 @@ def test_a_steady_slip_on_the_grasp_is_learned_as_a_drift_rate():
     """The object turns on the grasp at a constant rate the tips cannot see: the drift state
     learns the rate from vision, and its estimate stays closer to the truth than without it."""
     world = _world(0, 1e-3, 0.01, slip_rad=SLIP_RAD)
-    out = _run(world)
+    out = _run(world, DRIFT)
     _, er = _errors(world, out)
     off = _run(world, NO_DRIFT)
     _, er_off = _errors(world, off)
