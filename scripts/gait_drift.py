@@ -3,7 +3,7 @@ actuators are to their limits, over several gait cycles, with C MuJoCo (sequenti
 
     python scripts/gait_drift.py [--set gait.cycles=6] [--set gait.rotation_step_rad=0] ...
     python scripts/gait_drift.py --gravity 0 --set gait.rotation_step_rad=0   # no weight at all
-    python scripts/gait_drift.py --impratio 50 --set sim.solver_iterations=50  # stiffer friction
+    python scripts/gait_drift.py --impratio 10  # the softer friction of the default before 717f908
     python scripts/gait_drift.py --set gait.reposition=true --set gait.cycles=5  # 100 deg, no drop
 
 Angles are measured about the object centre in the palm frame: `plane` is the angle in the
@@ -35,7 +35,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--gravity", type=float, help="gravity magnitude, m/s^2 (the scene: 9.81)")
-    ap.add_argument("--impratio", type=float, help="friction-to-normal impedance ratio (the scene: 10)")
+    ap.add_argument("--impratio", type=float, help="friction-to-normal impedance ratio (the scene: sim.impratio)")
     ap.add_argument("--noslip", type=int, help="C MuJoCo noslip iterations (MJX-JAX has none)")
     a = ap.parse_args(argv)
     enable_compilation_cache()
