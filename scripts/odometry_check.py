@@ -37,6 +37,7 @@ def main(argv=None) -> None:
     true = np.asarray(quat_to_rotvec(quat_mul(q[:, 1:], quat_conj(q[:, :-1])))) @ idx.palm_rot  # palm frame
     odom = log["odom_rotvec_rad"][:, 1:]
     phase = log["phase"][0, 1:]
+    resid = odom - true
     print(f"odometry {cfg.estimator.odometry}, {a.episodes} episodes, {wall:.0f} s; per cycle, palm frame")
     print("phase     cycles  |true| sum rad  |odom| sum rad  gain  residual rms/cycle rad"
           "  residual mean/cycle (x, y, z)")
@@ -44,8 +45,7 @@ def main(argv=None) -> None:
         sel = phase == k
         if not sel.any():
             continue
-        t, o = true[:, sel], odom[:, sel]
-        r = o - t
+        t, o, r = true[:, sel], odom[:, sel], resid[:, sel]
         gain = (o * t).sum() / max((t * t).sum(), 1e-30)  # the share of the true motion the odometry reads
         mean = ", ".join(f"{v:+.1e}" for v in r.mean((0, 1)))
         rms = np.sqrt((r ** 2).sum(-1).mean())
@@ -62,15 +62,15 @@ def main(argv=None) -> None:
             sel = (phase == k) & (active == f)
             if not sel.any():
                 continue
-            acc = np.linalg.norm((odom - true)[:, sel].sum(1), axis=-1)
+            acc = np.linalg.norm(resid[:, sel].sum(1), axis=-1)
             ts = np.nonzero(sel)[0]
-            slide = np.linalg.norm(cpt[:, ts[-1]] - cpt[:, ts[0]], axis=-1).mean(0) * 1e3
-            slide = "  ".join("-" if i == f else f"{v:.2f}" for i, v in enumerate(slide))
+            slide_mm = np.linalg.norm(cpt[:, ts[-1]] - cpt[:, ts[0]], axis=-1).mean(0) * 1e3
+            slide = "  ".join("-" if i == f else f"{v:.2f}" for i, v in enumerate(slide_mm))
             turn = np.linalg.norm(true[:, sel].sum(1), axis=-1).mean()
             print(f"{f:21d}  {gait.PHASES[k]:8s} {sel.sum():7d}  {turn:15.4f}  {acc.mean():.4f}, {acc.max():.4f}"
                   f"{'':44s}{slide}")
     sch = gait.schedule(cfg)
-    r = (odom - true)[:, sch.fixed + sch.settle:]  # from the gait's first visit on
+    r = resid[:, sch.fixed + sch.settle:]  # from the gait's first visit on
     c = np.cumsum(r, axis=1)
     white = np.sqrt((r ** 2).mean())
     for n in WINDOWS:
