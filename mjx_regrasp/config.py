@@ -287,9 +287,10 @@ class EstimatorConfig(_Section):
     vision_rot_std_min_rad: float = _field(1e-4, 0.0, 1.0, lo_open=True, traced=True)
     odom_pos_std_m: float = _field(3e-6, 0.0, 0.01, lo_open=True, traced=True, doc="per cycle")
     odom_rot_std_rad: float = _field(3e-5, 0.0, 0.1, lo_open=True, traced=True, doc="per cycle")
-    odom_scale_std: float = _field(0.5, 0.0, 10.0, traced=True,
-                                   doc="initial std of the creep factors k (per palm axis)")
-    odom_scale_walk_std: float = _field(1e-3, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
+    odom_scale_std: float = _field(0.0, 0.0, 10.0, traced=True,
+                                   doc="initial std of the creep factors k (per palm axis; this and "
+                                       "odom_scale_walk_std 0: k stays 0, the rolling model's turn as it is)")
+    odom_scale_walk_std: float = _field(0.0, 0.0, 1.0, traced=True, doc="random walk of k per cycle")
     drift_pos_std_m: float = _field(0.0, 0.0, 1e-3, traced=True,
                                     doc="prior std of the object's slip on the grasp, per cycle (all four drift "
                                         "std's 0: no drift state)")

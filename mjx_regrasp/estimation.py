@@ -43,7 +43,11 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       MuJoCo's friction stiffened (sim.impratio = 100). Hence the drift rates, a slowly
       wandering slip per cycle that vision observes (docs/results.md: at impratio 10, case
       a's worst position error 1.1 -> 0.6 mm with them). They are off by default: the
-      default friction is the stiff one (impratio 100), where they only add noise.
+      default friction is the stiff one (impratio 100), where they only add noise; so are
+      the creep factors (odom_scale_std and odom_scale_walk_std 0: k stays 0), since with
+      the rolling model and that friction k has nothing to learn, and a k set by the first
+      MOVE's noisy frames was case a's largest error (63/64 within both bounds without it,
+      53/64 with it; docs/results.md, twelfth session).
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
       (L = noise.vision_latency_cycles, the latency the filter is built for), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the

@@ -70,8 +70,13 @@ def _point_tips(pts, valid):
     return estimation.OdometryInput(centres_m=pts, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=pts, valid=valid)
 
 
-def _run(world, overrides=(), latency=0):
-    cfg = load_config(overrides=list(overrides))
+# the synthetic tips creep by construction (TIP_SHARE): the creep factors on, as they were by
+# default until the twelfth session (the default rolling model at impratio 100 has them off)
+CREEP_FACTORS = ["estimator.odom_scale_std=0.5", "estimator.odom_scale_walk_std=1e-3"]
+
+
+def _run(world, overrides=(), latency=0, creep_factors=True):
+    cfg = load_config(overrides=[*(CREEP_FACTORS if creep_factors else []), *overrides])
     p = params_mod.section_from_config(cfg.estimator)
     _, _, tips, fp, fq, fresh = world
     obs = Observation(in_contact=jnp.ones((CYCLES, 4), bool), contact_pos_m=jnp.zeros((CYCLES, 4, 3)),
@@ -129,6 +134,8 @@ def test_exact_vision_is_followed_closely_and_creep_is_learned():
     assert er[HELD:].max() < EXACT_ROT_MAX_RAD
     k = np.asarray(out[1][2])[-1]
     assert k[1] == pytest.approx(1 / TIP_SHARE - 1, abs=0.05)  # the object turns 1.25 x the tips
+    off = _run(world, creep_factors=False)  # the defaults: no creep state, k stays 0
+    assert not np.any(np.asarray(off[1][2]))
 
 
 def test_without_odometry_the_same_turn_lags():
