@@ -88,9 +88,9 @@ def test_rotation_about_x_unwraps_past_two_pi():
 def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     """1 mm / 0.01 rad white noise on every vision frame (per axis), the paper's tactile and
     force noise, one finger visit at the default phase lengths: with the estimator the hand
-    holds the sphere and keeps the paper's position bound (without it, the same noise dropped
-    98.6 % of such episodes, issue 12). The orientation bound is NOT met reliably: measured
-    0.0085-0.015 rad over 8 episodes (docs/results.md), so the check here is twice the bound.
+    holds the sphere within both of the paper's bounds (without it, the same noise dropped
+    98.6 % of such episodes, issue 12; over a whole gait cycle 63/64 episodes meet both,
+    docs/results.md, twelfth session; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
     On C MuJoCo (the CPU default; the estimator and controller are the same program, and
     MJX's closed loop is tested above)."""
     cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=1", "noise.object_pos_std_m=0.001",
@@ -98,5 +98,5 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
     assert not m["dropped"].any()
     assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
-    assert (m["orientation_error_max_rad"] < 2 * ORIENTATION_BOUND_RAD).all()
+    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all() and m["meets_bounds"].all()
     assert (m["estimate_rot_error_rms_rad"] < 0.006).all() and (m["estimate_pos_error_rms_m"] < 0.5e-3).all()
