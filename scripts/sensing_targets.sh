@@ -13,10 +13,11 @@ IMPL=${IMPL:-mujoco}
 POSE="--set noise.object_pos_std_m=0.001 --set noise.object_rot_std_rad=0.01"
 BIAS="--set noise.object_pos_bias_m=0.002 --set noise.object_rot_bias_rad=0.02 --set noise.joint_angle_bias_rad=0.02"
 SPEED="--set gait.move_speed_rad_s=0.1090830782496456"   # 5 deg over 80 cycles of 10 ms
-# case d's gait for large steps (docs/results.md, "Rotation steps to 10 deg"): RETURN on and the
-# fore finger first, before two steps of carry drive its abduction (FFJ4) onto its limit.
+# case d's gait for large steps (docs/results.md, "Case d by the finger order"): RETURN on, the
+# thumb's visit first (three fingers on one side, the weak visit, before any carry) and the
+# fore finger second (in the paper's order two steps of carry drive its abduction onto its limit).
 # d6p / d10p: the paper's gait (no RETURN, order R M F T); d6r / d10r: RETURN, the paper's order.
-ADAPT='--set gait.reposition=true --set gait.order=["ff","rf","mf","th"]'
+ADAPT='--set gait.reposition=true --set gait.order=["th","ff","rf","mf"]'
 declare -A CASES=(
   [a]="$POSE"
   [a_raw]="$POSE --set estimator.enabled=false"
