@@ -5,7 +5,7 @@
 #   bash benchmarks/gpu_wheels.sh          # mujoco, mujoco-mjx, warp-lang (+ their small deps)
 #
 # Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB) are split into
-# 40 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits one transfer.
+# 28 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits one transfer.
 # On the GPU machine: put every part into /tmp/parts/, then `bash .gpu/small/install.sh`
 # joins them and installs everything into /tmp/site (export PYTHONPATH=/tmp/site).
 # benchmarks/gpu_session.sh does that install itself when it finds .gpu/small.
@@ -22,7 +22,7 @@ n=0
 for whl in .gpu/big/*.whl; do
   if [ "$(stat -c %s "$whl")" -lt $((20 * 1024 * 1024)) ]; then mv "$whl" .gpu/small/; continue; fi
   name=$(basename "$whl")
-  split -b 40M -d "$whl" ".gpu/big/$name.part"
+  split -b 28M -d "$whl" ".gpu/big/$name.part"
   for part in .gpu/big/"$name".part*; do n=$((n + 1)); mkdir -p ".gpu/p$n"; mv "$part" ".gpu/p$n/"; done
   rm "$whl"
 done
