@@ -98,5 +98,6 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
     assert not m["dropped"].any()
     assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
-    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all() and m["meets_bounds"].all()
+    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
+    assert m["meets_bounds"].all()
     assert (m["estimate_rot_error_rms_rad"] < 0.006).all() and (m["estimate_pos_error_rms_m"] < 0.5e-3).all()
