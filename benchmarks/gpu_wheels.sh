@@ -4,7 +4,7 @@
 #
 #   bash benchmarks/gpu_wheels.sh          # mujoco, mujoco-mjx, warp-lang (+ their small deps)
 #
-# Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB) are split into
+# Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB, slimmed to 80 MB below) are split into
 # 28 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits one transfer.
 # On the GPU machine: put every part into /tmp/parts/, then `bash .gpu/small/install.sh`
 # joins them and installs everything into /tmp/site (export PYTHONPATH=/tmp/site).
@@ -18,8 +18,20 @@ python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 -
   --platform manylinux2014_x86_64 -d .gpu/big \
   "mujoco==4.0.1" "mujoco-core==4.0.1" "mujoco-studio==4.0.1" "mujoco-studio-wasm==4.0.1" "mujoco-mjx==3.17.0" \
   "warp-lang==1.20.1" "glfw" "pyopengl" "trimesh" "tqdm" "etils" "absl-py" "fsspec" "zipp" "optax" "chex" "websockets" "${@}"
+# warp-lang (150 MB) travels slimmed: its CPU compiler (warp-clang.so, for CPU kernels only: the
+# GPU compiles through NVRTC inside warp.so), examples and tests dropped and the rest xz-packed,
+# 80 MB in three parts instead of six; install.sh unpacks it into /tmp/site as pip would.
+for whl in .gpu/big/warp_lang-*.whl; do
+  [ -f "$whl" ] || continue
+  rm -rf .gpu/slim && mkdir -p .gpu/slim
+  python3 -m zipfile -e "$whl" .gpu/slim
+  rm -rf .gpu/slim/warp/bin/warp-clang.so .gpu/slim/warp/examples .gpu/slim/warp/tests
+  tar cf - -C .gpu/slim . | xz -T0 -9 > ".gpu/big/$(basename "$whl" .whl).tar.xz"
+  rm -rf .gpu/slim "$whl"
+done
 n=0
-for whl in .gpu/big/*.whl; do
+for whl in .gpu/big/*.whl .gpu/big/*.tar.xz; do
+  [ -f "$whl" ] || continue
   if [ "$(stat -c %s "$whl")" -lt $((20 * 1024 * 1024)) ]; then mv "$whl" .gpu/small/; continue; fi
   name=$(basename "$whl")
   split -b 28M -d "$whl" ".gpu/big/$name.part"
@@ -35,5 +47,9 @@ mkdir -p /tmp/parts /tmp/joined
 for base in $(ls /tmp/parts | sed 's/\.part[0-9]*$//' | sort -u); do cat /tmp/parts/"$base".part* > /tmp/joined/"$base"; done
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site \
   "$(dirname "$0")"/*.whl $(ls /tmp/joined/*.whl 2>/dev/null)
+for tarball in /tmp/joined/*.tar.xz; do
+  [ -f "$tarball" ] || continue
+  python3 -c "import sys, tarfile; tarfile.open(sys.argv[1]).extractall('/tmp/site', filter='data')" "$tarball"
+done
 INSTALL
 du -sh .gpu/* | sed 's/^/  /'
