@@ -16,7 +16,7 @@ rm -rf .gpu && mkdir -p .gpu/small .gpu/big
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
   --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
   --platform manylinux2014_x86_64 -d .gpu/big \
-  "mujoco==4.0.1" "mujoco-core==4.0.1" "mujoco-studio==4.0.1" "mujoco-studio-wasm==4.0.1" "mujoco-mjx==3.17.0" \
+  "mujoco==4.1.0" "mujoco-core==4.1.0" "mujoco-studio==4.1.0" "mujoco-studio-wasm==4.1.0" "mujoco-mjx==4.1.0" \
   "warp-lang==1.20.1" "glfw" "pyopengl" "trimesh" "tqdm" "etils" "absl-py" "fsspec" "zipp" "optax" "chex" "websockets" "${@}"
 # warp-lang (150 MB) travels slimmed: its CPU compiler (warp-clang.so, for CPU kernels only: the
 # GPU compiles through NVRTC inside warp.so), examples and tests dropped and the rest xz-packed,

@@ -38,7 +38,7 @@ from . import params as params_mod
 from . import scene as scene_mod
 from .config import Config, ConfigError, config_from_dict, to_dict
 from .episode import Episode
-from .store import git_commit, write_json
+from .store import git_commit, library_versions, write_json
 
 MODES = ("closed_loop", "logged", "controller", "ceiling", "mujoco_rollout", "sequential")
 MJX_MODES = ("closed_loop", "logged", "controller", "ceiling")
@@ -253,6 +253,6 @@ def write_results(rows: list[dict], cfg_overrides, out_dir: Path, run_id: str | 
                               "move it or pick another --out") from e
     new = [{**r, "run": run_id, "overrides": list(cfg_overrides)} for r in rows]
     write_json(path, {"rows": kept + new, "overrides": list(cfg_overrides), "host": platform.node(),
-                      "python": platform.python_version(), "jax": jax.__version__, "mujoco": mujoco.__version__,
+                      "python": platform.python_version(), **library_versions(),
                       "cpu_count": os.cpu_count(), "commit": git_commit()})
     return path

@@ -4,6 +4,7 @@ run's provenance (package, git commit, versions, device) and the sweep store's m
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import os
 import subprocess
@@ -33,11 +34,25 @@ def git_commit() -> str | None:
         return None
 
 
+def library_versions() -> dict[str, str | None]:
+    """The physics stack's versions (None: not installed). Read from the installed metadata,
+    so the C MuJoCo path records them without importing MJX or warp."""
+
+    def version(dist):
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    return {"jax": jax.__version__, "mujoco": mujoco.__version__, "mujoco_mjx": version("mujoco-mjx"),
+            "warp": version("warp-lang")}
+
+
 def provenance() -> dict[str, Any]:
     """What produced a result: package, commit, library versions, device."""
-    return {"package_version": __version__, "git_commit": git_commit(), "jax": jax.__version__,
-            "mujoco": mujoco.__version__, "device": str(jax.devices()[0].device_kind),
-            "backend": jax.default_backend(), "devices": len(jax.devices())}
+    return {"package_version": __version__, "git_commit": git_commit(), **library_versions(),
+            "device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(),
+            "devices": len(jax.devices())}
 
 
 def now() -> str:

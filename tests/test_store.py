@@ -27,7 +27,8 @@ def test_atomic_write_leaves_only_the_finished_file(tmp_path):
 
 def test_provenance_names_the_code_and_the_machine():
     doc = store.provenance()
-    assert {"package_version", "git_commit", "jax", "mujoco", "device", "backend"} <= set(doc)
+    assert {"package_version", "git_commit", "jax", "mujoco", "mujoco_mjx", "warp", "device", "backend"} <= set(doc)
+    assert doc["mujoco_mjx"] is not None  # a dependency: always installed
     commit = store.git_commit()
     assert commit is None or len(commit.split("+")[0]) == 40
 
