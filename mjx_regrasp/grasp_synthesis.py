@@ -73,7 +73,11 @@ SCREEN_MISS_M = 1e-3
 SCREEN_MARGIN_SLACK = 0.02
 SCREEN_GAP_SLACK_M = 5e-4
 FINAL_BATCH = 16
-MAX_CANDIDATES = 32  # (turn, pattern) pairs that pass closure, searched for a placement
+# (turn, pattern) pairs that pass closure, searched for a placement: all of them (400 at most).
+# A cap of 32 (kept from before the candidates were lazy) stopped the 7 cm sphere's search
+# before its first placement with clearance (elevation 25 deg); the whole search of an object
+# without a grasp takes 7-10 s on the 2-core CPU (6-7 cm cylinders, 2026-12-19)
+MAX_CANDIDATES = None
 
 
 class GraspError(ConfigError):

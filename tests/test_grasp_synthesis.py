@@ -1,7 +1,7 @@
-"""Grasp synthesis (grasp_synthesis.py) for every shape at 3 and 7 cm: each constraint is
-checked again on the result by other code (C MuJoCo contacts at reset, forward kinematics,
-the controller's own force planner), and where no grasp exists the error names the
-constraint and by how much."""
+"""Grasp synthesis (grasp_synthesis.py) for every shape at 3 and 7 cm, and the 6 cm cylinder:
+each constraint is checked again on the result by other code (C MuJoCo contacts at reset,
+forward kinematics, the controller's own force planner), and where no grasp exists the error
+names the constraint and by how much."""
 
 import math
 
@@ -16,9 +16,9 @@ from mjx_regrasp.config import FINGERS, load_config
 IK_TOL_M = 1e-4  # grasp.ik_tolerance_m's default
 ASPECT = {"sphere": (0.5, 0.5, 0.5), "ellipsoid": (0.4, 0.5, 0.425), "capsule": (0.35, 0.35, 0.5),
           "cylinder": (0.4, 0.4, 0.5), "egg": (0.38, 0.38, 0.5)}  # as sweeps/shapes.toml
-# measured: at 7 cm the sphere's and the cylinder's only reachable placements put the middle
-# finger's links inside the object or its joints at their limits (docs/results.md)
-NO_GRASP = {("sphere", 0.07): "brings a link too close", ("cylinder", 0.07): "puts a joint near its limit"}
+# measured: the 6 cm cylinder's reachable placements all put the middle finger's links inside
+# it (at best -2.79 mm), the 7 cm cylinder's its joints at their limits (docs/results.md)
+NO_GRASP = {("cylinder", 0.06): "brings a link too close", ("cylinder", 0.07): "puts a joint near its limit"}
 
 
 def _cfg(shape, size_m, *extra):
@@ -26,8 +26,10 @@ def _cfg(shape, size_m, *extra):
     return load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}", *extra])
 
 
-@pytest.mark.parametrize("size_m", [0.03, 0.07])
-@pytest.mark.parametrize("shape", sorted(ASPECT))
+CASES = [*((shape, size_m) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06)]
+
+
+@pytest.mark.parametrize("shape, size_m", CASES)
 def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m):
     cfg = _cfg(shape, size_m)
     if (shape, size_m) in NO_GRASP:
