@@ -76,7 +76,8 @@ FINAL_BATCH = 16
 # (turn, pattern) pairs that pass closure, searched for a placement: all of them (400 at most).
 # A cap of 32 (kept from before the candidates were lazy) stopped the 7 cm sphere's search
 # before its first placement with clearance (elevation 25 deg); the whole search of an object
-# without a grasp takes 7-10 s on the 2-core CPU (6-7 cm cylinders, 2026-12-19)
+# without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh process (6-7 cm
+# cylinders, 2-core CPU, 2026-12-19)
 MAX_CANDIDATES = None
 
 
