@@ -4,8 +4,9 @@
 #
 #   bash benchmarks/gpu_wheels.sh          # mujoco, mujoco-mjx, warp-lang (+ their small deps)
 #
-# Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB, slimmed to 80 MB below) are split into
-# 28 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits one transfer.
+# Wheels under 20 MiB go to .gpu/small/; larger ones (warp-lang, ~150 MB, slimmed to 80 MB
+# below) are split into 28 MiB parts, one folder each (.gpu/p1, .gpu/p2, ...), so that each fits
+# one transfer.
 # On the GPU machine: put every part into /tmp/parts/, then `bash .gpu/small/install.sh`
 # joins them and installs everything into /tmp/site (export PYTHONPATH=/tmp/site).
 # benchmarks/gpu_session.sh does that install itself when it finds .gpu/small.

@@ -73,12 +73,6 @@ SCREEN_MISS_M = 1e-3
 SCREEN_MARGIN_SLACK = 0.02
 SCREEN_GAP_SLACK_M = 5e-4
 FINAL_BATCH = 16
-# (turn, pattern) pairs that pass closure, searched for a placement: all of them (400 at most).
-# A cap of 32 (kept from before the candidates were lazy) stopped the 7 cm sphere's search
-# before its first placement with clearance (elevation 25 deg); the whole search of an object
-# without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh process (6-7 cm
-# cylinders, 2-core CPU, 2026-12-19)
-MAX_CANDIDATES = None
 
 
 class GraspError(ConfigError):
@@ -318,7 +312,11 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
         trees = reach_map(kin, g.joint_margin)
     fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
-    for quat, az, pts, nrm, c in itertools.islice(itertools.chain([first], cands), MAX_CANDIDATES):
+    # every (turn, pattern) pair that passes closure (400 at most): a cap of 32 stopped the 7 cm
+    # sphere's search before its first placement with clearance (elevation 25 deg); the whole
+    # search of an object without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh
+    # process (6-7 cm cylinders, 2-core CPU, 2026-12-19)
+    for quat, az, pts, nrm, c in itertools.chain([first], cands):
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:
             near = np.stack([trees[f].query(targets[:, f])[0] for f in range(len(FINGERS))], -1)  # (n, 4)
