@@ -7,7 +7,7 @@
 
 import sys
 
-from mjx_regrasp.cli import main
+from mjx_regrasp.study.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["bench", *sys.argv[1:]]))

@@ -1,30 +1,12 @@
 """mjx_regrasp: batched MJX simulation of in-hand regrasping of unknown objects.
 
-Block diagram (one module per concept of the paper), in the order data flows:
+Four wings, each importing only the ones before it (tests/test_architecture.py):
 
-  the world (simulator side, imports mujoco)
-    scene         hand + object, MJX model, initial grasp, weld, physics substeps
-    models        batched model variants (object / grasp values per episode)
-    hand_model    the hand's MJCF read into the controller's kinematic model
-    sensors       mjx.Data -> Observation: tactile, vision, joints, noise from a key
-  the controller (JAX only: never loads the simulator)
-    observation   what the controller may know each cycle
-    params        the traced numbers of an episode (from config.py's traced fields)
-    kinematics    the hand's own model: FK, Jacobians, DLS IK, HandState per cycle
-    grasp_quality phi_s, sigma_min, phi_m, the objectives
-    force_planner forces through the passive contacts' centroid
-    local_controller  contact/force filters, eq. 1, composite command, IK
-    exploration   Algorithm 1 (an optax gradient transformation)
-    gait          the finger gait as a schedule over control cycles
-    reposition    RETURN (gait.reposition, beyond the paper)
-    controller    the whole controller as one init/step over Observations
-  episodes and drivers
-    episode       sensors -> controller -> physics under lax.scan, metrics, logs
-    rollout       the grasp-and-hold core job
-    mujoco_driver the same episode on C MuJoCo (cross-check, baseline)
-    runtime       the compiled, sharded, cached batch program
-    store, stats  results on disk; the one summary with intervals
-    sweep_spec, sweep, experiments, figures, cli
+  config/      the experiment's description: frozen, validated sections (pure Python)
+  controller/  the regrasp controller: pure JAX over Observations and its own spec
+  world/       the hand and the object, grasp synthesis, the sensors' error model, episodes
+  backends/    physics behind one protocol: MJX-JAX, MJX-Warp, C MuJoCo
+  study/       sweeps, the results store, statistics, figures, the benchmark, the CLI
 
 Names below are loaded on first use, so `import mjx_regrasp.controller` does not import
 the simulator.
@@ -43,12 +25,14 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "FINGERS": "config", "Config": "config", "ConfigError": "config", "load_config": "config",
-    "fastest_impl": "config",
-    "Params": "params", "Observation": "observation", "HandKinematics": "kinematics",
-    "Controller": "controller", "ModelError": "scene", "Scene": "scene", "make_scene": "scene",
-    "mj_reset": "scene", "reset": "scene", "set_object_fixed": "scene", "step": "scene",
-    "observe": "sensors", "Episode": "episode", "metrics": "episode", "run_batch": "experiments",
-    "reproduce": "experiments", "run_sweep": "sweep", "load_sweep": "sweep_spec",
+    "fastest_impl": "world.scene", "resolve_impl": "world.scene",
+    "Params": "world.params", "Observation": "controller.observation", "HandKinematics": "controller.kinematics",
+    "Controller": "controller.core", "ControllerSpec": "controller.spec", "ModelError": "world.scene",
+    "Scene": "world.scene", "make_scene": "world.scene", "mj_reset": "world.scene", "reset": "world.scene",
+    "set_object_fixed": "world.scene", "step": "world.scene", "observe": "world.sensors",
+    "Episode": "world.episode", "controller_spec": "world.episode", "metrics": "world.episode",
+    "run_batch": "study.experiments", "reproduce": "study.experiments", "run_sweep": "study.sweep",
+    "load_sweep": "study.sweep_spec",
 }
 __all__ = sorted(_EXPORTS)
 

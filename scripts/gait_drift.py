@@ -22,13 +22,13 @@ import argparse
 
 import numpy as np
 
-from mjx_regrasp import episode as episode_mod
-from mjx_regrasp import params
-from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.backends.c_mujoco import MjView, run_episode
+from mjx_regrasp.backends.runtime import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
-from mjx_regrasp.mujoco_driver import MjView, run_episode
-from mjx_regrasp.runtime import enable_compilation_cache
-from mjx_regrasp.sensors import true_contacts
+from mjx_regrasp.world import episode as episode_mod
+from mjx_regrasp.world import params
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.sensors import true_contacts
 
 
 def main(argv=None):

@@ -13,10 +13,10 @@ import argparse
 import mujoco
 import numpy as np
 
-from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.backends.c_mujoco import MjView
 from mjx_regrasp.config import load_config
-from mjx_regrasp.mujoco_driver import MjView
-from mjx_regrasp.sensors import true_contacts
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.sensors import true_contacts
 
 
 def main(argv=None):

@@ -12,10 +12,11 @@ import argparse
 import mujoco
 import numpy as np
 
-from mjx_regrasp import experiments, gait
-from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.backends.runtime import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
-from mjx_regrasp.runtime import enable_compilation_cache
+from mjx_regrasp.controller import gait
+from mjx_regrasp.study import experiments
+from mjx_regrasp.world import scene as scene_mod
 
 
 def main() -> None:

@@ -15,11 +15,12 @@ import argparse
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_regrasp import experiments, gait
-from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.backends.runtime import enable_compilation_cache
 from mjx_regrasp.config import load_config
-from mjx_regrasp.runtime import enable_compilation_cache
-from mjx_regrasp.spatial import quat_conj, quat_mul, quat_to_rotvec
+from mjx_regrasp.controller import gait
+from mjx_regrasp.controller.spatial import quat_conj, quat_mul, quat_to_rotvec
+from mjx_regrasp.study import experiments
+from mjx_regrasp.world import scene as scene_mod
 
 WINDOWS = (10, 100, 400)  # cycles
 

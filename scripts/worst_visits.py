@@ -13,9 +13,10 @@ import argparse
 
 import numpy as np
 
-from mjx_regrasp import experiments, gait
+from mjx_regrasp.backends.runtime import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
-from mjx_regrasp.runtime import enable_compilation_cache
+from mjx_regrasp.controller import gait
+from mjx_regrasp.study import experiments
 
 FIELDS = ("t", "phase", "active", "orientation_error_rad", "position_error_m", "true_force_n", "planned_force_n")
 

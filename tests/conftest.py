@@ -1,4 +1,7 @@
-"""Shared, session-scoped scenes, params and jitted functions: JAX compiles are slow on 2 cores."""
+"""Shared, session-scoped scenes, params and jitted functions: JAX compiles are slow on 2 cores.
+
+The simulator side is imported inside the fixtures that need it: the controller's tests (the
+fast tier) never load it."""
 
 from __future__ import annotations
 
@@ -8,10 +11,10 @@ import os
 import jax
 import pytest
 
-from mjx_regrasp import params as params_mod
-from mjx_regrasp import scene as scene_mod
+from mjx_regrasp.backends.runtime import enable_compilation_cache
 from mjx_regrasp.config import load_config
-from mjx_regrasp.runtime import enable_compilation_cache
+from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import scene as scene_mod
 
 enable_compilation_cache()
 
@@ -38,18 +41,21 @@ def cfg():
 @pytest.fixture(scope="session")
 def params(cfg):
     """The default config's traced numbers (gains, Algorithm 1, the paper's noise)."""
+
     return params_mod.from_config(cfg)
 
 
 @pytest.fixture(scope="session")
 def scene(cfg):
     """float32 MJX-JAX scene, as sweeps run it."""
+
     return scene_mod.make_scene(cfg)
 
 
 @pytest.fixture(scope="session")
 def scene64(cfg):
     """float64 scene for tight comparisons with C MuJoCo; use it only inside jax.enable_x64(True)."""
+
     with jax.enable_x64(True):
         return scene_mod.make_scene(cfg)
 
@@ -66,6 +72,7 @@ def warp_scene():
         if os.environ.get("MJX_REGRASP_REQUIRE_WARP") == "1":  # CI: a missing backend is a failure
             pytest.fail("MJX_REGRASP_REQUIRE_WARP=1 but warp-lang is not installed")
         pytest.skip("warp-lang is not installed (pip install 'mjx-regrasp[warp]')")
+
     return scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 
 
@@ -73,7 +80,7 @@ def warp_scene():
 def mjx_batch(cfg, programs):
     """Two default episodes (one gait cycle, the paper's noise) in MJX, with their logs:
     shared by the episode tests and the C MuJoCo cross-check."""
-    from mjx_regrasp import experiments
+    from mjx_regrasp.study import experiments
 
     m, log, _ = experiments.run_batch(cfg, 2, programs=programs)
     return m, log
@@ -87,7 +94,7 @@ def sweep_reference(tmp_path_factory, programs):
     import pandas as pd
     from presets import tiny_spec
 
-    from mjx_regrasp import sweep
+    from mjx_regrasp.study import sweep
 
     out = tmp_path_factory.mktemp("ref") / "store"
     sweep.run_sweep(tiny_spec(), out, progress=False, programs=programs)

@@ -4,7 +4,7 @@ visit, short phases), so behaviour is checked at a fraction of the compile and r
 import numpy as np
 
 from mjx_regrasp.config import merge_overrides
-from mjx_regrasp.sweep_spec import parse_sweep
+from mjx_regrasp.study.sweep_spec import parse_sweep
 
 # the default sim.impl is "auto" (C MuJoCo on a CPU): tests of MJX pin its backend
 MJX_JAX = "sim.impl=jax"

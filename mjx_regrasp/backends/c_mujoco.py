@@ -1,0 +1,149 @@
+"""The same episode (sensors, controller, scoring) driving C MuJoCo (`mujoco.mj_step`):
+`sim.impl = "mujoco"` for CPU users, and the cross-check of the MJX results.
+
+A batch of episodes keeps one MjData each; per control cycle the jitted, vmapped
+controller computes every episode's servo targets in one call, then a thread pool steps
+each episode's substeps in C (mj_step releases the GIL, so the threads run on all cores),
+then the next call scores the new states and computes the next targets. The controller
+sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
+Scripts that need a look inside the loop (scripts/gait_drift.py) pass `on_cycle`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_regrasp.backends.xla import compiler_options
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import Decision, Episode, EpisodeState
+from mjx_regrasp.world.params import Params
+
+
+class MjView(NamedTuple):
+    """The mjx.Data fields that sensors and scoring read, taken from MjData (one or a batch)."""
+
+    qpos: jax.Array
+    sensordata: jax.Array
+    site_xpos: jax.Array
+    xpos: jax.Array
+    xquat: jax.Array
+    site_xmat: jax.Array
+
+    @classmethod
+    def of(cls, d: mujoco.MjData) -> MjView:
+        return cls(*(jnp.asarray(getattr(d, f)) for f in cls._fields))
+
+    @classmethod
+    def stack(cls, ds: Sequence[mujoco.MjData]) -> MjView:
+        """numpy arrays: the jitted controller takes them in at its boundary (a jnp.asarray
+        per field cost a dispatch each, a third of a control cycle's time at batch 1)."""
+        return cls(*(np.stack([getattr(d, f) for d in ds]) for f in cls._fields))
+
+
+def _strong(tree):
+    """The same arrays without weak types: the loop feeds each call's outputs to the next,
+    and a weak-typed leaf of init's state or of the placeholders against a strong one of
+    the cycle's outputs (or back) compiled the cycle program twice (5.8 s each, 2-core CPU)."""
+    return jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), tree)
+
+
+def _init(ep: Episode, view: MjView, episode, params: Params, ctrl0):
+    return _strong(ep.init(view, episode, params, ctrl0))
+
+
+def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, first: jax.Array):
+    """Score the physics state that the last targets led to (not before the first cycle),
+    then this cycle's targets: one compiled program for the whole loop."""
+    scored, row = ep.finish(s, view, pending)
+    s = jax.tree.map(lambda a, b: jnp.where(first, a, b), s, scored)
+    dec, z = ep.control(s, params)
+    return _strong(s), row, _strong(dec), z
+
+
+class BatchDriver:
+    """Episodes of one Episode program on C MuJoCo; `scenes` are the model variants (each
+    episode names its row), compiled for impl 'mujoco' or any other impl (their MjModel)."""
+
+    def __init__(self, ep: Episode, scenes: Sequence[scene_mod.Scene], nthread: int | None = None):
+        self.ep = ep
+        self.scenes = list(scenes)
+        self.nthread = max(1, nthread or os.cpu_count() or 1)
+        opts = compiler_options(ep.cfg.sim)
+        self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
+        self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
+                                       in_axes=(0, 0, 0, 0, None)), compiler_options=opts)
+        self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
+
+    def _placeholders(self, s: EpisodeState, params: Params) -> Decision:
+        """Zeros shaped like one cycle's Decision, for the first call of the loop program
+        (which does not score them); traced once per batch size."""
+        n = len(s.t)
+        if n not in self._no_pending:
+            shapes = jax.eval_shape(jax.vmap(self.ep.control), s, params)[0]
+            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+        return self._no_pending[n]
+
+    def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
+            models: Sequence[mujoco.MjModel] | None = None,
+            on_cycle: Callable[[int, EpisodeState, list[mujoco.MjData]], bool] | None = None):
+        """(final EpisodeState, log or None), both with a leading episode axis, as the MJX
+        program gives. `params` has a leading episode axis; `models` (one per episode)
+        replace the variants' MjModels (edited copies); `on_cycle(t, state, datas)` runs
+        after each cycle and stops the episodes early by returning True."""
+        ep, sc0 = self.ep, self.scenes[0]
+        episodes = np.asarray(episodes)
+        variants = [self.scenes[r] for r in rows]
+        models = [v.mj_model for v in variants] if models is None else list(models)
+        datas = [scene_mod.mj_reset(v) for v in variants]
+        ctrl0 = jnp.asarray(np.stack([v.ctrl0 for v in variants]))
+        view = MjView.stack(datas)
+        s = self._init(view, jnp.asarray(episodes), params, ctrl0)
+        s, _, pending, z = self._cycle(s, view, self._placeholders(s, params), params, np.asarray(True))
+        later = np.asarray(False)
+        act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
+        shares = np.array_split(np.arange(len(datas)), min(self.nthread, len(datas)))
+        log = []
+        with ThreadPoolExecutor(len(shares)) as pool:
+            for t in range(ep.n_cycles):
+                targets, fixed = np.asarray(z), int(t < ep.schedule.fixed)
+
+                def physics(idx, targets=targets, fixed=fixed):
+                    for i in idx:
+                        d, m = datas[i], models[i]
+                        d.ctrl[act] = targets[i]
+                        d.eq_active[weld] = fixed
+                        for _ in range(substeps):
+                            mujoco.mj_step(m, d)
+
+                list(pool.map(physics, shares))
+                s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, later)
+                if with_log and t % ep.log_every == ep.log_every - 1:
+                    log.append(row)
+                if on_cycle is not None and on_cycle(t, s, datas):
+                    break
+        # on the host: one XLA stack of thousands of rows (a long run logged finely) took
+        # minutes to compile
+        stacked = jax.tree.map(lambda *x: np.stack(x, axis=1), *log) if log else None
+        return s, stacked
+
+
+def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None,
+                on_cycle: Callable[[int, EpisodeState, mujoco.MjData], bool] | None = None):
+    """One episode: (final EpisodeState, log with n_logs rows), as Episode.run does for MJX.
+
+    `model`: a C MuJoCo model to step instead of the scene's (an edited copy, e.g. other
+    gravity); `on_cycle(t, state, data)` as in BatchDriver.run, for this one episode."""
+    one = lambda tree: jax.tree.map(lambda a: a[0], tree)  # noqa: E731
+    hook = None if on_cycle is None else (lambda t, s, ds: on_cycle(t, one(s), ds[0]))
+    driver = BatchDriver(ep, [ep.scene], nthread=1)
+    s, log = driver.run([index], jax.tree.map(lambda a: jnp.asarray(a)[None], params), [0], with_log=True,
+                        models=None if model is None else [model], on_cycle=hook)
+    return one(s), None if log is None else one(log)

@@ -1,0 +1,169 @@
+"""Batches of episodes from Python, Jupyter and the CLI: `run_batch`, metrics.json, the
+paper's figures (`reproduce fig5|fig6|fig7`) and traces of chosen sweep episodes.
+
+    metrics.json = {"episodes": [{metric: value, ...}, ...], "mean": {...}, "counts": {...},
+                    "summary": {... with 95 % intervals ...}, "config": {...}, "wall_s": ...,
+                    provenance (git_commit, device, versions)}
+
+Error means are taken over episodes that neither dropped nor diverged (stats.summarize);
+those are counted, never averaged in.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from mjx_regrasp.backends import runtime
+from mjx_regrasp.config import Config, config_from_dict, to_dict
+from mjx_regrasp.study import figures, stats, store
+from mjx_regrasp.study.sweep_spec import parse_sweep, point_config
+from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import render
+from mjx_regrasp.world.episode import metrics
+from mjx_regrasp.world.scene import resolve_impl
+
+FLAG_METRICS = stats.FLAGS
+
+
+def with_overrides(cfg: Config, **sections) -> Config:
+    d = to_dict(cfg)
+    for sec, values in sections.items():
+        d[sec].update(values)
+    return config_from_dict(d)
+
+
+def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: dict | None = None):
+    """Run `batch` episodes (indices 0..batch-1, or the given `episodes`) on cfg.sim.impl;
+    returns (metrics, log, wall_s). metrics: name -> (B,); log: field -> (B, T, ...).
+
+    Gains, Algorithm 1 settings and noise (config.py's traced fields) enter the compiled
+    program as arrays. `programs`: a dict kept between calls (a notebook session): a call
+    that differs from an earlier one only in traced values and has the same batch size
+    reuses its compiled program instead of compiling again.
+    """
+    cfg = resolve_impl(cfg)
+    idx = np.arange(cfg.episode.batch if batch is None else batch) if episodes is None else np.asarray(episodes)
+    # the form run_batch has always had: initial grasps from scene.reset, one Params for
+    # the batch
+    prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs, start="reset")
+    t0 = time.perf_counter()
+    acc, log = runtime.execute(prog, idx, params_mod.from_config(cfg), [0] * len(idx))
+    wall = time.perf_counter() - t0
+    return metrics(acc, cfg), {k: np.asarray(v) for k, v in log._asdict().items()}, wall
+
+
+def episode_table(m: dict[str, np.ndarray], extra: dict | None = None) -> pd.DataFrame:
+    df = pd.DataFrame({"episode": np.arange(len(m["dropped"])), **{k: np.asarray(v) for k, v in m.items()}})
+    for k, v in (extra or {}).items():
+        df[k] = list(v)
+    return df
+
+
+def summarize(m: dict[str, np.ndarray]) -> tuple[dict, dict, dict]:
+    """(mean, counts, summary) of a batch: stats.summarize's one row; `mean` holds the
+    flags as fractions of all episodes and every other metric over held episodes."""
+    row = stats.summarize(episode_table(m)).iloc[0].to_dict()
+    counts = {"episodes": int(row["n"]), "dropped": int(row["dropped"]), "diverged": int(row["diverged"]),
+              "held": int(row["held"])}
+    n = max(counts["episodes"], 1)
+    mean = {"dropped": counts["dropped"] / n, "diverged": counts["diverged"] / n, "meets_bounds": row["success_rate"]}
+    mean |= {k: float(row[f"{k}_mean"]) for k in m if k not in FLAG_METRICS}
+    return mean, counts, {k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()}
+
+
+def _plain(x):
+    x = np.asarray(x)
+    return bool(x) if x.dtype == bool else (int(x) if np.issubdtype(x.dtype, np.integer) else
+                                            (float(x) if np.issubdtype(x.dtype, np.number) else x.item()))
+
+
+def metrics_document(cfg: Config, m: dict, wall_s: float, extra_episode: dict | None = None) -> dict:
+    df = episode_table(m, extra_episode)
+    eps = [{k: _plain(v) for k, v in row.items()} for row in df.to_dict("records")]
+    mean, counts, summary = summarize(m)
+    return {"episodes": eps, "mean": mean, "counts": counts, "summary": summary, "config": to_dict(cfg),
+            "wall_s": wall_s, **store.provenance()}
+
+
+# ----------------------------------------------------------------- commands
+
+REPRODUCE_DEFAULTS = {
+    "fig5": {"episode": {"batch": 64, "log_every": 1}},
+    # fig6 studies the exploration alone (the paper's Fig. 6): a faster slide (eta 2e-4) shows
+    # the trend within N_max; over whole gait cycles that eta costs bounds (docs/results.md)
+    "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"max_visits": 1}, "explore": {"eta": 2e-4}},
+    "fig7": {"episode": {"batch": 8, "log_every": 2}},
+}
+
+
+def run_episodes(cfg: Config, out: Path) -> dict:
+    m, log, wall = run_batch(cfg)
+    doc = metrics_document(cfg, m, wall)
+    store.write_json(out / "metrics.json", doc)
+    if cfg.episode.log_qpos:  # for `mjx-regrasp replay`
+        render.save_log(out / render.LOG_FILE, log)
+    figures.fig5(log, cfg, out / "trace_fig5_style.png", m)
+    figures.fig7(log, cfg, out / "trace_fig7_style.png")
+    return doc
+
+
+def reproduce(name: str, cfg: Config, out: Path) -> dict:
+    if name == "fig5":
+        m, log, wall = run_batch(cfg)
+        pe, oe = figures.fig5(log, cfg, out / "fig5.png", m)
+        within = (pe < cfg.episode.position_bound_m) & (oe < cfg.episode.orientation_bound_rad) & ~m["dropped"]
+        doc = metrics_document(cfg, m, wall, {"fig5_position_error_max_m": pe, "fig5_orientation_error_max_rad": oe,
+                                              "fig5_within_bounds": within})
+        doc["fig5_fraction_within_bounds"] = float(within.mean())
+    elif name == "fig6":
+        logs, docs, programs = {}, [], {}
+        for objective in ("manipulability", "superposition"):  # traced: one compile for both
+            c = with_overrides(cfg, explore={"objective": objective})
+            m, log, wall = run_batch(c, programs=programs)
+            logs[objective] = log
+            docs.append((c, m, wall, objective))
+        figures.fig6(logs, cfg, out / "fig6.png")
+        merged = {k: np.concatenate([d[1][k] for d in docs]) for k in docs[0][1]}
+        labels = np.array([d[3] for d in docs for _ in range(len(d[1]["dropped"]))], dtype=object)
+        doc = metrics_document(cfg, merged, sum(d[2] for d in docs), {"objective": labels})
+        doc["mean_by_objective"] = {d[3]: summarize(d[1])[0] for d in docs}
+    elif name == "fig7":
+        m, log, wall = run_batch(cfg)
+        figures.fig7(log, cfg, out / "fig7.png")
+        doc = metrics_document(cfg, m, wall)
+    else:
+        raise ValueError(f"unknown figure {name!r}; choose fig5, fig6 or fig7")
+    store.write_json(out / "metrics.json", doc)
+    return doc
+
+
+def trace_sweep_episodes(store_dir: Path, picks: list[tuple[int, int]], out: Path | None = None) -> list[Path]:
+    """Re-run chosen (point, episode) pairs of a sweep store with logging (keys are
+    (seed, episode), so the same episode comes back) and draw Fig. 5/7-style traces."""
+    store_dir = Path(store_dir)
+    out = store_dir / "plots" if out is None else Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = store.read_manifest(store_dir)
+    spec_doc = dict(manifest["spec"])
+    if not spec_doc["random"]["axes"]:
+        spec_doc.pop("random")
+    spec = parse_sweep(spec_doc)
+    written = []
+    for p, e in picks:
+        if not 0 <= p < len(manifest["points"]):
+            raise ValueError(f"--trace {p}:{e}: point must be in 0..{len(manifest['points']) - 1}")
+        cfg = point_config(spec, manifest["points"][p])
+        m, log, _ = run_batch(cfg, episodes=[e])
+        path5, path7 = out / f"trace_p{p}_e{e}_fig5.png", out / f"trace_p{p}_e{e}_fig7.png"
+        figures.fig5(log, cfg, path5, m)
+        figures.fig7(log, cfg, path7)
+        written += [path5, path7]
+    return written
+
+
+__all__ = ["run_batch", "metrics_document", "reproduce", "run_episodes", "trace_sweep_episodes", "with_overrides",
+           "REPRODUCE_DEFAULTS"]

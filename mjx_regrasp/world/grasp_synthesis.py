@@ -1,0 +1,380 @@
+"""Grasp synthesis: where to place the object in the palm and where each fingertip first
+touches it, for any object of objects.SHAPES. The paper's phase 1 assumes the grasp known;
+this is the experimenter's set-up, computed from the object as the experimenter placed it,
+and nothing of it reaches the controller beyond what the paper gives it (the initial joint
+targets, through the physics).
+
+A grasp is four contact directions in the grasp plane (azimuths about the palm y axis,
+`grasp.azimuth_rad`) and the object's centre in the palm frame (`grasp.object_pos_palm_m`).
+Every candidate must satisfy, at the touching configuration:
+
+  closure   every three-finger passive set can hold the object with the force planner's
+            forces (towards the set's contact centroid) inside `grasp.cone_fraction` of the
+            friction cone's half angle atan(object.friction), and its grasp matrix is far
+            from singular (sigma_min >= grasp.min_sigma). Translation-invariant: checked
+            once per azimuth pattern.
+  reach     the IK puts every fingertip centre on its target within grasp.ik_tolerance_m,
+  margin    every actuator coordinate `grasp.joint_margin` of its range inside its limits,
+  clearance every other hand geom (links, palm) grasp.link_clearance_m from the object.
+
+Search (deterministic): azimuth patterns of the seed cross (thumb opposite the middle finger,
+fore and ring fingers at +-spread) turned by an offset, nearest to the seed first; for the
+first pattern that passes closure, a grid of centres around the seed centre, all solved in
+one batched IK; among those with reach and margin, clearance is checked in order of the
+largest joint margin. The seed (the hand-tuned grasp of the 5 cm sphere) is taken as it is
+where it passes. Explicit grasp values are used as given (and checked): an explicit centre
+fixes the centre, explicit azimuths fix the pattern. Where nothing passes, one GraspError
+names the constraint that failed at the best candidate and by how much.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import itertools
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from scipy.spatial import cKDTree
+
+from mjx_regrasp.config import FINGERS, Config, ConfigError
+from mjx_regrasp.controller import force_planner, grasp_quality, kinematics
+from mjx_regrasp.controller.spatial import quat_to_mat
+from mjx_regrasp.world import objects
+
+# the hand-tuned grasp of the 5 cm sphere (the paper's object): where the finger links clear
+# it by 2.4 mm; a cross on the horizontal great circle, thumb opposite the middle finger,
+# fore and ring fingers at +-75 deg
+SEED_CENTRE_M = (0.01, -0.04, 0.126)
+SEED_SPREAD_RAD = math.radians(75.0)
+SEED_QUAT = (0.5, 0.5, 0.5, 0.5)  # object x along palm y: the turn is in the grasp plane
+TURNS_RAD = tuple(math.radians(a) for a in (0, 90, 45, -45))  # about palm y, tried in this order
+SPREADS_RAD = tuple(math.radians(a) for a in (75, 65, 85, 55))
+OFFSETS_RAD = tuple(math.radians(a) for a in (0, 10, -10, 20, -20))
+# contacts on a circle tilted out of the grasp plane (towards +y: the palm); a large object
+# is held ahead of its equator
+ELEVATIONS_RAD = tuple(math.radians(a) for a in (0, 15, 25, 35, -15))
+# the centre grid about the seed, palm frame: x across the palm, y (negative: away from it),
+# z along the fingers; offsets from the seed, m (a larger object sits further out)
+GRID_M = (np.arange(-12, 13, 4) * 1e-3, np.arange(-36, 9, 4) * 1e-3, np.arange(-12, 21, 4) * 1e-3)
+# reachability map: each finger's tip centres over a grid of its actuator coordinates kept
+# grasp.joint_margin inside their limits; a grid centre whose targets are all within
+# MAP_RADIUS_M of a sample goes on to the IK
+MAP_STEPS = {3: 24, 5: 8}  # grid steps per actuator, by the finger's number of actuators
+MAP_RADIUS_M = 4e-3
+SCREEN_BATCH = 128  # placements solved by the short IK per candidate (padded: one compile)
+TOUCH_DEPTH_M = 2e-4  # "touching" sits this far inside the surface, so every contact exists at reset
+IK_ITERATIONS = 300  # the full solve (as the initial grasp has always been solved)
+# the grid is screened with a short solve, then the best FINAL_BATCH are solved in full
+SCREEN_ITERATIONS = 60
+SCREEN_MISS_M = 1e-3
+SCREEN_MARGIN_SLACK = 0.02
+SCREEN_GAP_SLACK_M = 5e-4
+FINAL_BATCH = 16
+
+
+class GraspError(ConfigError):
+    """No grasp satisfies the constraints (the message names the one that failed, by how much)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Grasp:
+    """The synthesised (or given and checked) initial grasp."""
+
+    object_pos_palm_m: np.ndarray  # (3,)
+    object_quat_palm: np.ndarray  # (4,) palm <- object
+    azimuth_rad: np.ndarray  # (4,) FINGERS order
+    z_touch: np.ndarray  # (14,) actuator coordinates touching the object
+    z_press: np.ndarray  # (14,) the servo targets pressing grasp.squeeze_m in
+    contacts_palm_m: np.ndarray  # (4, 3) surface points
+    normals_palm: np.ndarray  # (4, 3) outward unit normals
+    margins: dict  # the constraints' values at the result (for reports and tests)
+
+
+def directions(azimuth_rad, elevation_rad: float = 0.0) -> np.ndarray:
+    """Unit vectors (4, 3), palm frame: angles about palm y from +z towards +x, tilted by
+    `elevation_rad` towards +y (the palm) out of the grasp plane."""
+    az = np.asarray(azimuth_rad, float)
+    ce, se = math.cos(elevation_rad), math.sin(elevation_rad)
+    return np.stack([ce * np.sin(az), np.full_like(az, se), ce * np.cos(az)], -1)
+
+
+def pattern(spread_rad: float, offset_rad: float) -> np.ndarray:
+    """The cross (th, ff, mf, rf) = (pi, +spread, 0, -spread), turned by offset."""
+    return np.array([math.pi, spread_rad, 0.0, -spread_rad]) + offset_rad
+
+
+def contacts(cfg: Config, azimuth_rad, quat, elevation_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points relative to the object centre and outward normals (4, 3), palm frame,
+    along the azimuth directions, for the object at orientation `quat` (palm <- object)."""
+    q = np.asarray(quat, float)
+    rot = np.asarray(quat_to_mat(jnp.asarray(q / np.linalg.norm(q))), float)
+    p, n = objects.surface(cfg.object, directions(azimuth_rad, elevation_rad) @ rot)
+    return p @ rot.T, n @ rot.T
+
+
+def closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> dict:
+    """For every three-finger set: the worst of the force planner's forces (its own plan,
+    as the controller makes it) by angle from the inward normal, as a fraction of the cone
+    half angle, and the smallest sigma_min."""
+    cosang, sig = _set_closure(jnp.asarray(points), jnp.asarray(normals), cfg.controller.char_length_m)
+    worst = float(np.arccos(np.clip(np.asarray(cosang, np.float64), -1.0, 1.0)).max())
+    return {"cone_fraction": worst / math.atan(cfg.object.friction), "sigma_min": float(np.min(sig))}
+
+
+@jax.jit
+def _set_closure(points, normals, char_length_m):
+    """Per set (one finger left out): the cosine of each passive force's angle from the inward
+    normal (the left-out finger's entry is 1), and the set's sigma_min."""
+    def one(passive):
+        plan = force_planner.plan(points, -normals, passive, 1.0, 0.0)
+        cosang = jnp.einsum("fi,fi->f", plan.direction, -normals)
+        return jnp.where(passive, cosang, 1.0), grasp_quality.sigma_min(points, passive, char_length_m)
+
+    return jax.vmap(one)(~jnp.eye(points.shape[0], dtype=bool))
+
+
+def tip_targets(kin: kinematics.HandKinematics, centre: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                depth_m: float) -> np.ndarray:
+    """Fingertip-centre targets (..., 4, 3): the tip sphere touching each point, `depth_m` in."""
+    r = np.asarray(kin.tip_radius_m)[:, None]
+    return np.asarray(centre)[..., None, :] + points + (r - depth_m) * normals
+
+
+@functools.partial(jax.jit, static_argnums=3)
+def _solve_batch(kin, targets, z0, iterations):
+    return jax.vmap(lambda t: kinematics.solve_tip_positions(kin, t, z0, iterations))(targets)
+
+
+_solve_one = jax.jit(kinematics.solve_tip_positions)
+
+
+def reach_map(kin: kinematics.HandKinematics, margin: float) -> list[cKDTree]:
+    """Per finger, a KD-tree of its tip centres over a grid of its own actuator coordinates
+    within `margin` of their ranges (the others at mid-range; fingers do not share joints)."""
+    lo, hi = np.asarray(kin.ctrl_lower), np.asarray(kin.ctrl_upper)
+    mask = np.asarray(kin.act_mask)
+    trees = []
+    for f in range(len(FINGERS)):
+        acts = np.flatnonzero(mask[f])
+        axes = [np.linspace(lo[a] + margin * (hi[a] - lo[a]), hi[a] - margin * (hi[a] - lo[a]), MAP_STEPS[len(acts)])
+                for a in acts]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(acts))
+        z = np.tile(0.5 * (lo + hi), (len(grid), 1))
+        z[:, acts] = grid
+        trees.append(cKDTree(np.asarray(_tips_batch(kin, jnp.asarray(z)))[:, f]))
+    return trees
+
+
+@jax.jit
+def _tips_batch(kin, z):
+    return jax.vmap(lambda zz: kinematics.tip_centres(kin, kinematics.joints_from_ctrl(kin, zz)))(z)
+
+
+def reach(kin: kinematics.HandKinematics, targets: np.ndarray,
+          iterations: int = IK_ITERATIONS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched IK: actuator coordinates (n, 14), worst tip miss (n,), m, and the smallest
+    distance of any actuator coordinate to its limits as a fraction of its range (n,)."""
+    z0 = 0.5 * (kin.ctrl_lower + kin.ctrl_upper)
+    z = _solve_batch(kin, jnp.asarray(targets), z0, iterations)
+    miss = np.linalg.norm(np.asarray(_tips_batch(kin, z)) - targets, axis=-1).max(-1)
+    lo, hi = np.asarray(kin.ctrl_lower), np.asarray(kin.ctrl_upper)
+    frac = (np.asarray(z) - lo) / (hi - lo)
+    return np.asarray(z, np.float64), miss, np.minimum(frac, 1.0 - frac).min(-1)
+
+
+def object_qpos(palm_pos, palm_rot, centre_palm, quat_palm) -> np.ndarray:
+    """The object's world pose as a free-joint qpos (7,) for a centre and orientation given in
+    the palm frame (scene.build_mj_model places the body with it too)."""
+    pq = np.zeros(4)
+    mujoco.mju_mat2Quat(pq, np.asarray(palm_rot).reshape(-1))
+    q = np.asarray(quat_palm, float)
+    wq = np.zeros(4)
+    mujoco.mju_mulQuat(wq, pq, q / np.linalg.norm(q))
+    return np.concatenate([palm_pos + palm_rot @ np.asarray(centre_palm), wq])
+
+
+def link_clearances(m: mujoco.MjModel, qpos: np.ndarray, object_geom: int, tip_geoms) -> dict[str, float]:
+    """Signed distance (m) from the object to every hand geom that can touch it, fingertips
+    excepted (negative: inside the object). Pairs the model excludes are left out."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    obj_body = m.geom_bodyid[object_geom]
+    excluded = {(int(m.exclude_signature[i]) >> 16, int(m.exclude_signature[i]) & 0xFFFF) for i in range(m.nexclude)}
+    out = {}
+    for g in range(m.ngeom):
+        b = m.geom_bodyid[g]
+        touches = (m.geom_contype[g] & m.geom_conaffinity[object_geom]) or (
+            m.geom_conaffinity[g] & m.geom_contype[object_geom])
+        if g == object_geom or g in tip_geoms or not touches or b == 0:
+            continue
+        if (min(b, obj_body), max(b, obj_body)) in excluded:
+            continue
+        name = m.geom(g).name or f"{m.body(b).name} (geom {g})"
+        out[name] = float(mujoco.mj_geomDistance(m, d, g, object_geom, 0.1, None))
+    return out
+
+
+def _fmt_closure(c: dict, cfg: Config) -> str:
+    return (f"planned forces at {c['cone_fraction']:.2f} of the friction cone (grasp.cone_fraction "
+            f"{cfg.grasp.cone_fraction}), sigma_min {c['sigma_min']:.3f} (grasp.min_sigma {cfg.grasp.min_sigma})")
+
+
+def turned(quat, turn_rad: float) -> np.ndarray:
+    """`quat` (palm <- object) turned by `turn_rad` about the palm y axis."""
+    q = np.asarray(quat, float) / np.linalg.norm(quat)
+    ty = np.array([math.cos(turn_rad / 2), 0.0, math.sin(turn_rad / 2), 0.0])
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, ty, q)
+    return out
+
+
+class _Candidates:
+    """The (orientation, azimuths, points, normals, closure) of every (turn, pattern) that
+    passes closure, seed-nearest first, computed as they are asked for: the common case (the
+    seed passes) uses the first alone, and evaluating all 400 patterns up front cost 4-5 s of
+    host time per synthesis (2-core CPU). `best` is the closest miss seen so far (for the
+    error where none passes)."""
+
+    def __init__(self, cfg: Config):
+        g = cfg.grasp
+        self.cfg, self.best = cfg, None
+        self.quats = [np.asarray(g.object_quat_palm, float) / np.linalg.norm(g.object_quat_palm)] \
+            if g.object_quat_palm else [turned(SEED_QUAT, t) for t in TURNS_RAD]
+        if g.azimuth_rad:
+            self.patterns = [(np.asarray(g.azimuth_rad, float), 0.0)]
+        else:
+            combos = sorted(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD),
+                            key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
+            self.patterns = [(pattern(s, o), e) for s, o, e in combos]
+
+    def __iter__(self):
+        g, out = self.cfg.grasp, []
+        for q in self.quats:
+            for az, el in self.patterns:
+                pts, nrm = contacts(self.cfg, az, q, el)
+                c = closure(self.cfg, pts, nrm)
+                same = any(np.allclose(pts, o[2], atol=1e-7) and np.allclose(nrm, o[3], atol=1e-7) for o in out)
+                if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
+                    out.append((q, az, pts, nrm, {**c, "elevation_rad": el}))
+                    yield out[-1]
+                elif self.best is None or c["cone_fraction"] < self.best["cone_fraction"]:
+                    self.best = c
+
+
+def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, hand_qpos_adr: np.ndarray,
+               object_qpos_adr: np.ndarray, palm_pos: np.ndarray, palm_rot: np.ndarray) -> Grasp:
+    """The initial grasp for cfg's object (see the module docstring); raises GraspError."""
+    g = cfg.grasp
+    what = f"object.shape={cfg.object.shape!r}, half_extents_m={list(cfg.object.half_extents_m)}"
+    search = _Candidates(cfg)
+    cands = iter(search)
+    first = next(cands, None)
+    if first is None:
+        raise GraspError(f"grasp: no contact pattern holds {what}: at best {_fmt_closure(search.best, cfg)}")
+    seed = np.asarray(g.object_pos_palm_m or SEED_CENTRE_M, float)
+    obj_geom = m.geom("object").id
+    tips = {m.geom(f"{f}_tip").id for f in FINGERS}
+
+    def clearance(zi, centre, quat):
+        qpos = m.qpos0.copy()
+        qpos[hand_qpos_adr] = np.asarray(kinematics.joints_from_ctrl(kin, jnp.asarray(zi)))
+        qpos[object_qpos_adr] = object_qpos(palm_pos, palm_rot, centre, quat)
+        gaps = link_clearances(m, qpos, obj_geom, tips)
+        return min(gaps.items(), key=lambda kv: kv[1]) if gaps else ("", np.inf)
+
+    def result(quat, az, pts, nrm, c, centre, z, miss, margin, link, gap):
+        z_press = _solve_one(kin, jnp.asarray(tip_targets(kin, centre, pts, nrm, g.squeeze_m)), jnp.asarray(z))
+        return Grasp(object_pos_palm_m=np.asarray(centre), object_quat_palm=np.asarray(quat),
+                     azimuth_rad=np.asarray(az), z_touch=np.asarray(z), z_press=np.asarray(z_press, np.float64),
+                     contacts_palm_m=centre + pts, normals_palm=nrm,
+                     margins={**c, "ik_miss_m": float(miss), "joint_margin": float(margin),
+                              "link_clearance_m": float(gap), "closest_link": link})
+
+    # the seed placement of the first candidate alone: the common case costs one IK solve
+    quat, az, pts, nrm, c = first
+    z, miss, margin = reach(kin, tip_targets(kin, seed[None], pts, nrm, TOUCH_DEPTH_M))
+    if miss[0] <= g.ik_tolerance_m and margin[0] >= g.joint_margin:
+        link, gap = clearance(z[0], seed, quat)
+        if gap >= g.link_clearance_m or g.object_pos_palm_m:
+            if gap < g.link_clearance_m:
+                raise GraspError(f"grasp: at grasp.object_pos_palm_m {list(g.object_pos_palm_m)} link {link} is "
+                                 f"{gap * 1e3:.2f} mm from {what} (grasp.link_clearance_m "
+                                 f"{g.link_clearance_m * 1e3:.2f} mm)")
+            return result(quat, az, pts, nrm, c, seed, z[0], miss[0], margin[0], link, gap)
+    if g.object_pos_palm_m:
+        centres = seed[None]
+    else:
+        offs = np.stack(np.meshgrid(*GRID_M, indexing="ij"), -1).reshape(-1, 3)
+        centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
+        trees = reach_map(kin, g.joint_margin)
+    fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
+    # every (turn, pattern) pair that passes closure (400 at most): a cap of 32 stopped the 7 cm
+    # sphere's search before its first placement with clearance (elevation 25 deg); the whole
+    # search of an object without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh
+    # process (6-7 cm cylinders, 2-core CPU, 2026-12-19)
+    for quat, az, pts, nrm, c in itertools.chain([first], cands):
+        targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
+        if len(centres) > 1:
+            near = np.stack([trees[f].query(targets[:, f])[0] for f in range(len(FINGERS))], -1)  # (n, 4)
+            keep = np.flatnonzero(near.max(-1) <= MAP_RADIUS_M)
+            if len(keep) == 0:
+                i = int(np.argmin(near.max(-1)))
+                if near[i].max() < fails["miss"][0]:
+                    fails["miss"] = (near[i].max(), FINGERS[int(np.argmax(near[i]))])
+                continue
+            keep = keep[:SCREEN_BATCH]  # nearest the seed first (the grid's order), not the most reachable
+            pick = np.resize(keep, SCREEN_BATCH)
+            z, miss, margin = reach(kin, targets[pick], SCREEN_ITERATIONS)
+            z, miss, margin, sub = z[:len(keep)], miss[:len(keep)], margin[:len(keep)], keep
+        else:
+            z, miss, margin = reach(kin, targets)
+            sub = np.arange(1)
+        sub_targets, sub_centres = targets[sub], centres[sub]
+        screened = np.flatnonzero((miss <= SCREEN_MISS_M) & (margin >= g.joint_margin - SCREEN_MARGIN_SLACK))
+        if len(screened) == 0:
+            close = miss <= SCREEN_MISS_M
+            if close.any():
+                fails["margin"] = max(fails["margin"], float(margin[close].max()))
+            else:
+                i = int(np.argmin(miss))
+                tips_i = np.asarray(_tips_batch(kin, jnp.asarray(z[i:i + 1])))[0]
+                fails["miss"] = min(fails["miss"], (float(miss[i]), FINGERS[int(np.argmax(
+                    np.linalg.norm(tips_i - sub_targets[i], axis=-1)))]))
+            continue
+        screened = screened[np.argsort(-margin[screened], kind="stable")]
+        # clearance on the host for every screened placement (cheap), then the clear ones in full
+        gaps = [clearance(z[i], sub_centres[i], quat) for i in screened]
+        clear = [i for i, (_, gap) in zip(screened, gaps) if gap >= g.link_clearance_m - SCREEN_GAP_SLACK_M]
+        if not clear:
+            j = int(np.argmax([gap for _, gap in gaps]))
+            fails["gap"] = max(fails["gap"], (gaps[j][1], gaps[j][0]))
+            continue
+        pick = np.resize(np.asarray(clear[:FINAL_BATCH], int), FINAL_BATCH)
+        z, miss, margin = reach(kin, sub_targets[pick])
+        for k in range(min(len(clear), FINAL_BATCH)):
+            if miss[k] > g.ik_tolerance_m:
+                fails["miss"] = min(fails["miss"], (float(miss[k]), "(after the full solve)"))
+                continue
+            if margin[k] < g.joint_margin:
+                fails["margin"] = max(fails["margin"], float(margin[k]))
+                continue
+            link, gap = clearance(z[k], sub_centres[pick[k]], quat)
+            if gap >= g.link_clearance_m:
+                return result(quat, az, pts, nrm, c, sub_centres[pick[k]], z[k], miss[k], margin[k], link, gap)
+            fails["gap"] = max(fails["gap"], (gap, link))
+    if np.isfinite(fails["gap"][0]):
+        gap, link = fails["gap"]
+        raise GraspError(f"grasp: every reachable placement of {what} brings a link too close: at best {link} is "
+                         f"{gap * 1e3:.2f} mm from the object (grasp.link_clearance_m "
+                         f"{g.link_clearance_m * 1e3:.2f} mm)")
+    if np.isfinite(fails["margin"]):
+        raise GraspError(f"grasp: every placement of {what} that reaches puts a joint near its limit: at best "
+                         f"{fails['margin']:.3f} of its range inside (grasp.joint_margin {g.joint_margin})")
+    miss, finger = fails["miss"]
+    raise GraspError(f"grasp: no placement of {what} lets every fingertip reach its point: at best finger "
+                     f"{finger} misses by {miss * 1e3:.2f} mm (grasp.ik_tolerance_m {g.ik_tolerance_m * 1e3:.2f} mm)")

@@ -1,0 +1,43 @@
+"""The same controller functions driving C MuJoCo (mujoco.mj_step) in a sequential loop:
+the multi-cycle regrasping beyond the paper. The cross-check of the MJX episodes by this
+driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
+
+import numpy as np
+from presets import POSITION_BOUND_M
+
+from mjx_regrasp.backends import c_mujoco as mujoco_driver
+from mjx_regrasp.config import load_config
+from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import Episode, metrics
+
+MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
+
+
+# of each actuator's range, final servo targets vs the initial grasp: the episode ends with
+# the thumb's visit, three steps after the ring finger's return (measured 0.23 on the ring
+# abduction); riding round with the object instead takes actuators to their limits (1.0)
+POSTURE_DRIFT_MAX = 0.3
+
+
+LIMIT_MARGIN_MIN = 0.05  # of each actuator's range, from either limit, at the end
+
+
+def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
+    """Beyond the paper (gait.reposition): in each visit the relaxed finger lifts off and
+    returns to its contact direction at release, so over five gait cycles the fingers stay
+    in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
+    noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
+    round with the object, scripts/gait_drift.py.)"""
+    cfg = load_config(overrides=["sim.impl=jax", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    sc = scene_mod.make_scene(cfg)
+    final, _ = mujoco_driver.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert int(m["regrasps_completed"]) == 4 * MULTI_CYCLES
+    assert float(m["rotation_achieved_rad"]) > np.radians(90.0)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    lo, hi = np.asarray(sc.kin.ctrl_lower), np.asarray(sc.kin.ctrl_upper)
+    z01 = (np.asarray(final.ctrl.local.z) - lo) / (hi - lo)
+    assert np.abs(z01 - (sc.ctrl0 - lo) / (hi - lo)).max() < POSTURE_DRIFT_MAX
+    assert np.minimum(z01, 1.0 - z01).min() > LIMIT_MARGIN_MIN

@@ -1,0 +1,64 @@
+"""The sweep on each MJX backend against the C MuJoCo reference sweep (conftest's
+sweep_reference): MJX-JAX with batched model fields in one compile over a 2-device mesh,
+and MJX-Warp, episode by episode. The store's own behaviour (resume, chunks, processes) is
+tests/test_sweep.py, on C MuJoCo."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import tomli_w
+from presets import TINY_BASE, assert_equivalent, tiny_spec
+
+from mjx_regrasp.study import sweep
+
+
+def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
+    """MJX-JAX on a 2-device mesh (XLA_FLAGS=--xla_force_host_platform_device_count=2, in a
+    subprocess): object.* axes are batched (stacked mjx.Model leaves, each episode its own
+    grasp) and explore.eta and controller.kp_pos are traced, so the eight points are one
+    compile group whose chunk's episode axis (model leaves included) is split over the two
+    devices. The default radius and eta at both kp_pos equal the C MuJoCo reference sweep
+    (same configs; other code path, backend and mesh) to the chunk tolerances, episode by
+    episode; another radius or eta changes the episodes
+    (identical inputs in one vmap would give identical lanes). One test for both, since each
+    costs an MJX-JAX compile of about a minute on 2 cores; MJX-JAX's plain program is the
+    episode tests' (tests/test_episode.py)."""
+    ref, _ = sweep_reference
+    grid = [*tiny_spec().as_dict()["grid"],  # the reference's kp_pos axis
+            {"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
+            {"key": "explore.eta", "values": [5e-5, 1e-3]}]
+    f = tmp_path / "s.toml"
+    spec = tiny_spec(base=TINY_BASE, grid=grid, chunk_size=24)
+    f.write_text(tomli_w.dumps(spec.as_dict() | {"random": {}}).replace("[random]\n", ""))
+    out = tmp_path / "store"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
+                   env=env, check=True, capture_output=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["devices"] == 2 and manifest["compile_groups"] == 1
+    got = pd.read_parquet(out / "episodes.parquet")
+    radius = got["object.half_extents_m"].map(lambda v: float(v[0]))
+    default = got[(radius == 0.025) & (got["explore.eta"] == 5e-5)]
+    points = {p: i for i, p in enumerate(sorted(default["point"].unique()))}  # the reference's kp_pos order
+    default = default.drop(columns=["object.half_extents_m", "explore.eta"]).reset_index(drop=True)
+    assert_equivalent(default.assign(point=default["point"].map(points)), ref)
+    lane = lambda r, eta, c: got.loc[(radius == r) & (got["explore.eta"] == eta), c].to_numpy()  # noqa: E731
+    assert not np.array_equal(lane(0.025, 5e-5, "force_error_rms_n"), lane(0.026, 5e-5, "force_error_rms_n"))
+    assert not np.array_equal(lane(0.025, 5e-5, "explore_phi_gain_0"), lane(0.025, 1e-3, "explore_phi_gain_0"))
+
+
+def test_warp_gives_the_same_episodes(tmp_path, sweep_reference, warp_scene):
+    """The same sweep on MJX-Warp equals the C MuJoCo reference (sim.impl = "mujoco":
+    float64 physics on a thread pool, the same batched controller) episode by episode within
+    the float32 tolerances (presets.CHUNK_ATOL; measured on the smoke sweep: C MuJoCo vs MJX-JAX
+    within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS). MJX-JAX
+    is held to the same reference by the test above (batched model fields, 2-device mesh).
+    `warp_scene` skips without warp-lang (CI, MJX_REGRASP_REQUIRE_WARP=1: fails)."""
+    ref, _ = sweep_reference
+    out = tmp_path / "store"
+    sweep.run_sweep(tiny_spec(base=TINY_BASE | {"sim": {"impl": "warp"}}), out, progress=False)
+    assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)

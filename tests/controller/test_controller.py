@@ -1,0 +1,157 @@
+"""The controller's init/step over Observations (the stored hand and a clean reading of the
+default grasp, with the paper's noise added): jit/vmap consistency, no wind-up of tracking
+noise while the fixture holds the object, the phase-gated blocks, limit-aware IK, eq. 1."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hand_fixture import noisy
+
+from mjx_regrasp.config import ControllerConfig, EstimatorConfig, ExplorationConfig, GaitConfig
+from mjx_regrasp.controller import core as controller_mod
+from mjx_regrasp.controller import gait
+from mjx_regrasp.controller.params import ControlParams, params_of
+from mjx_regrasp.controller.spec import ControllerSpec
+
+SPEC = ControllerSpec()
+RETURN = ControllerSpec(gait=GaitConfig(reposition=True))
+PARAMS = ControlParams(controller=params_of(ControllerConfig()), explore=params_of(ExplorationConfig()),
+                       estimator=params_of(EstimatorConfig()))
+
+
+@pytest.fixture(scope="module")
+def params():
+    return PARAMS
+
+
+def test_controller_step_jit_vmap_consistency(hand, params):
+    kin, z0, clean = hand
+    ctl = controller_mod.Controller(SPEC, kin)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
+    obs = jax.vmap(lambda k: noisy(clean, k))(keys)
+    carry = jax.vmap(lambda o: ctl.init(z0, o, params))(obs)
+    t = jnp.asarray(SPEC.gait.fixed_cycles + SPEC.gait.settle_cycles + 3)  # relaxing R
+    batched = jax.jit(jax.vmap(lambda c, o: ctl.step(c, o, t, keys[0], params)))(carry, obs)
+    single = jax.jit(lambda c, o: ctl.step(c, o, t, keys[0], params))  # one compile for the three
+    for i in range(3):
+        one = single(jax.tree.map(lambda x, i=i: x[i], carry), jax.tree.map(lambda x, i=i: x[i], obs))
+        np.testing.assert_allclose(np.asarray(batched[1][i]), np.asarray(one[1]), atol=1e-6)
+    # different noise, different commands
+    assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))
+
+
+def _fixed_phase(ctl, z0, params, obs, jumps):
+    step = jax.jit(lambda c, o, t, k: ctl.step(c, o, t, k, params))
+    clean = noisy = ctl.init(z0, obs, params)
+    frames = []
+    for t in range(ctl.spec.gait.fixed_cycles):
+        o = obs._replace(object_pos_m=obs.object_pos_m + jumps[t])
+        frames.append(np.asarray(o.object_pos_m))
+        clean, z_clean, _ = step(clean, obs, jnp.asarray(t), jax.random.PRNGKey(0))
+        noisy, z_noisy, _ = step(noisy, o, jnp.asarray(t), jax.random.PRNGKey(0))
+        np.testing.assert_array_equal(np.asarray(z_noisy), np.asarray(z_clean))
+    return step, noisy, z_noisy, o, np.array(frames)
+
+
+def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_fixed(hand, params):
+    """In the fixed phase the servo targets follow the force loop alone: a tracked pose that
+    jumps by a millimetre every cycle changes nothing. Without the estimator the reference
+    pose for the manipulation is the reading at release (before, eq. 1 integrated the
+    difference between the first reading and each later one into the targets of a welded
+    object); with it (the default) the mean of the frames seen while held."""
+    kin, z0, clean = hand
+    jumps = 1e-3 * jax.random.normal(jax.random.PRNGKey(2), (30, 3))
+    for enabled in (False, True):
+        ctl = controller_mod.Controller(ControllerSpec(estimator=EstimatorConfig(enabled=enabled)), kin)
+        obs = noisy(clean, jax.random.PRNGKey(1))
+        step, held, z_held, o, frames = _fixed_phase(ctl, z0, params, obs, jumps)
+        ref = frames.mean(0) if enabled else frames[-1]
+        np.testing.assert_allclose(np.asarray(held.ref_pos_m), ref, atol=1e-6)
+        # released: the next cycle's eq. 1 acts on the error against that reference
+        t = jnp.asarray(ctl.spec.gait.fixed_cycles)
+        _, z_next, _ = step(held, obs._replace(object_pos_m=o.object_pos_m + jnp.array([0.0, 3e-3, 0.0])), t,
+                            jax.random.PRNGKey(0))
+        assert not np.allclose(np.asarray(z_next), np.asarray(z_held))
+
+
+def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params):
+    """The grasp quality and sigma_min are skipped on cycles that neither explore, hold nor
+    log: the servo targets are those of a controller that computes them every cycle
+    (log_every = 1), and only the skipped fields read 0."""
+    kin, z0, clean = hand
+    obs = noisy(clean, jax.random.PRNGKey(3))
+    every = dataclasses.replace(SPEC, log_every=1)
+    out = {}
+    for name, c in (("gated", SPEC), ("every", every)):
+        ctl = controller_mod.Controller(c, kin)
+        step = jax.jit(lambda ca, o, t, ctl=ctl: ctl.step(ca, o, t, jax.random.PRNGKey(0), params))
+        sch = ctl.schedule
+        move = sch.fixed + sch.settle + sch.relax + 2  # the first visit's MOVE, not a logged cycle
+        explore = sch.fixed + sch.settle + sch.relax + sch.move + 2
+        assert SPEC.log_every > 1 and not bool(controller_mod.Controller(SPEC, kin).logged_cycle(move))
+        carry = ctl.init(z0, obs, params)
+        out[name] = {t: step(carry, obs, jnp.asarray(t)) for t in (move, explore)}
+    for t, (c_g, z_g, i_g) in out["gated"].items():
+        c_e, z_e, i_e = out["every"][t]
+        np.testing.assert_allclose(np.asarray(z_g), np.asarray(z_e), atol=1e-7)
+        np.testing.assert_allclose(np.asarray(c_g.local.z), np.asarray(c_e.local.z), atol=1e-7)
+        assert float(i_e.sigma_min) > 0 and float(jnp.abs(i_e.phi_m).sum()) > 0
+        if t == move:
+            assert float(i_g.sigma_min) == 0 and float(jnp.abs(i_g.phi_m).sum()) == 0
+        else:  # exploring: Algorithm 1 needs the quality, the log alone needs sigma_min
+            np.testing.assert_allclose(np.asarray(i_g.phi_m), np.asarray(i_e.phi_m), rtol=1e-6)
+            assert float(i_g.phi) == pytest.approx(float(i_e.phi), rel=1e-6) and float(i_g.sigma_min) == 0
+
+
+def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_only(hand):
+    """Controller.limit_aware: which fingers' IK leaves out an actuator at its limit. With
+    RETURN, the active finger in MOVE and RETURN (pinned at a limit it must still back off
+    and lift off); in other phases, for the passive fingers, and without RETURN at all, the
+    plain step (None), as measured best (case d6)."""
+    with_return = controller_mod.Controller(RETURN, hand[0])
+    sch = with_return.schedule
+    start = sch.fixed + sch.settle
+    for tau, phase in ((2, gait.RELAX), (sch.relax + 2, gait.MOVE), (sch.relax + sch.move + 2, gait.RETURN),
+                       (sch.relax + sch.move + sch.ret + 2, gait.EXPLORE)):
+        ph = gait.at(sch, jnp.asarray(start + tau))
+        assert int(ph.phase) == phase
+        expected = np.arange(4) == int(ph.active) if phase in (gait.MOVE, gait.RETURN) else np.zeros(4, bool)
+        np.testing.assert_array_equal(np.asarray(with_return.limit_aware(ph)), expected)
+    paper = controller_mod.Controller(SPEC, hand[0])
+    assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2))) is None
+
+
+def test_every_finger_but_a_returning_one_follows_eq1(hand):
+    """Controller.compose: the exploring finger takes eq. 1's displacement (scaled by
+    controller.explorer_eq1_weight) plus its slide (with it left out, an explorer pressed on
+    by the corrected object kicked it when it let go: docs/results.md); in RETURN the
+    returning finger follows its path alone."""
+    ctl = controller_mod.Controller(RETURN, hand[0])
+    sch = ctl.schedule
+    dp = jnp.arange(12.0).reshape(4, 3) + 1.0
+    slide = jnp.array([0.1, 0.2, 0.3])
+    dx_return = -jnp.ones((4, 3))
+    start = sch.fixed + sch.settle
+    for tau, phase in ((sch.relax + sch.move + sch.ret + 2, gait.EXPLORE), (sch.relax + sch.move + 2, gait.RETURN)):
+        ph = gait.at(sch, jnp.asarray(start + tau))
+        assert int(ph.phase) == phase
+        active = np.arange(4) == int(ph.active)
+        returning = jnp.asarray(active & (phase == gait.RETURN))
+        got_dp, got_extra = ctl.compose(ph, dp, slide if phase == gait.EXPLORE else jnp.zeros(3), returning,
+                                        dx_return)
+        if phase == gait.EXPLORE:
+            np.testing.assert_array_equal(np.asarray(got_dp), np.asarray(dp))
+            np.testing.assert_array_equal(np.asarray(got_extra)[active][0], np.asarray(slide))
+            np.testing.assert_array_equal(np.asarray(got_extra)[~active], 0.0)
+            # controller.explorer_eq1_weight scales the explorer's share alone
+            part_dp, part_extra = ctl.compose(ph, dp, slide, returning, dx_return, jnp.asarray(0.25))
+            np.testing.assert_allclose(np.asarray(part_dp)[active], 0.25 * np.asarray(dp)[active])
+            np.testing.assert_array_equal(np.asarray(part_dp)[~active], np.asarray(dp)[~active])
+            np.testing.assert_array_equal(np.asarray(part_extra), np.asarray(got_extra))
+        else:
+            np.testing.assert_array_equal(np.asarray(got_dp)[active], 0.0)
+            np.testing.assert_array_equal(np.asarray(got_dp)[~active], np.asarray(dp)[~active])
+            np.testing.assert_array_equal(np.asarray(got_extra)[active], -1.0)

@@ -1,0 +1,56 @@
+"""The finger gait's state sequence and phase timing (gait.py)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_regrasp.config import GaitConfig
+from mjx_regrasp.controller import gait
+from mjx_regrasp.controller.spec import ControllerSpec
+
+
+def test_gait_visits_r_m_f_t_with_s_none_between():
+    spec = ControllerSpec(gait=GaitConfig(cycles=2))
+    s = gait.schedule(spec)
+    ph = jax.vmap(lambda t: gait.at(s, t))(jnp.arange(s.total))
+    phase, active = np.asarray(ph.phase), np.asarray(ph.active)
+    assert (phase[: s.fixed] == gait.FIXED).all() and (phase[s.fixed : s.fixed + s.settle] == gait.SETTLE).all()
+    assert (active[: s.fixed + s.settle] == gait.NONE).all()
+    seq = [int(a) for i, a in enumerate(active) if a != gait.NONE and (i == 0 or active[i - 1] != a)]
+    assert seq == [3, 2, 1, 0] * 2  # R, M, F, T (FINGERS = th, ff, mf, rf)
+    assert gait.state_names(s) == ["S_R", "S_M", "S_F", "S_T"] * 2
+    # each visit: relax -> move -> explore -> regrip, in that order and length
+    v0 = phase[s.fixed + s.settle : s.fixed + s.settle + s.visit_len]
+    runs = [int(p) for i, p in enumerate(v0) if i == 0 or v0[i - 1] != p]
+    assert runs == [gait.RELAX, gait.MOVE, gait.EXPLORE, gait.REGRIP]
+    # the object turns one step per visit, only while moving
+    rot = np.asarray(ph.rotation_rad)
+    assert rot[-1] == pytest.approx(8 * spec.gait.rotation_step_rad)
+    assert np.all(np.diff(rot) >= -1e-7)
+    assert np.all(np.diff(rot)[phase[1:] != gait.MOVE] == pytest.approx(0.0, abs=1e-7))
+    # the force blend: four-finger plan in S_none, three-finger plan while moving and exploring
+    blend = np.asarray(ph.blend)
+    assert (blend[(phase == gait.MOVE) | (phase == gait.EXPLORE)] == 0).all()
+    assert (blend[phase == gait.SETTLE] == 1).all()
+    # the next explorer defines the next passive set: R -> M -> F -> T -> R
+    nxt = np.asarray(ph.next_active)[phase == gait.EXPLORE]
+    act = active[phase == gait.EXPLORE]
+    assert all(int(n) == [3, 2, 1, 0][([3, 2, 1, 0].index(int(a)) + 1) % 4] for a, n in zip(act, nxt))
+
+
+def test_gait_with_reposition_inserts_return_after_move():
+    spec = ControllerSpec(gait=GaitConfig(reposition=True, cycles=1))
+    s, g = gait.schedule(spec), spec.gait
+    assert s.ret == g.return_cycles and s.visit_len == (g.relax_cycles + s.ret + g.move_cycles
+                                                        + spec.explore.max_cycles + g.regrip_cycles)
+    t = np.arange(s.fixed + s.settle, s.fixed + s.settle + s.visit_len)
+    ph = jax.vmap(lambda x: gait.at(s, x))(jnp.asarray(t))
+    phase = np.asarray(ph.phase)
+    runs = [int(p) for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
+    assert runs == [gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP]
+    # the step is complete and held while the finger returns, on the three-finger plan
+    rot = np.asarray(ph.rotation_rad)[phase == gait.RETURN]
+    np.testing.assert_allclose(rot, g.rotation_step_rad, rtol=1e-6)
+    assert (np.asarray(ph.blend)[phase == gait.RETURN] == 0).all()
+    assert gait.schedule(ControllerSpec()).ret == 0  # the paper's gait has no RETURN

@@ -1,0 +1,67 @@
+"""`mjx-regrasp bench` (bench.py): every mode measures and the results file has the promised
+rows (speed itself is measured by the benchmark, never asserted in a test)."""
+
+import json
+
+import pytest
+from presets import TINY
+
+from mjx_regrasp.config import ConfigError, load_config
+from mjx_regrasp.study import bench
+from mjx_regrasp.study.cli import main
+
+ROW_KEYS = {"mode", "impl", "batch", "steps_per_s", "episodes_per_s", "compile_s", "peak_memory_bytes", "device",
+            "commit"}
+
+
+@pytest.fixture(scope="module")
+def rows(tmp_path_factory):
+    """The command line: the closed loop on C MuJoCo (an MJX closed loop is the sweep's own
+    program, runtime.py, compiled by the sweep tests), the MJX-JAX ceiling, C MuJoCo's
+    open loop."""
+    found = []
+    for modes, impl in ((["closed_loop", "mujoco_rollout"], "mujoco"), (["ceiling"], "jax")):
+        out = tmp_path_factory.mktemp("bench")
+        args = ["bench", "--mode", *modes, "--impl", impl, "--batch", "2", "--out", str(out)]
+        for o in TINY:
+            args += ["--set", o]
+        assert main(args) == 0
+        (path,) = out.glob("*.json")
+        found += json.loads(path.read_text())["rows"]
+    return found
+
+
+def test_every_mode_writes_a_row_with_the_promised_fields(rows):
+    assert [(r["mode"], r["impl"]) for r in rows] == [("closed_loop", "mujoco"), ("mujoco_rollout", "mujoco"),
+                                                      ("ceiling", "jax")]
+    for r in rows:
+        assert ROW_KEYS <= set(r) and r["steps_per_s"] > 0 and r["batch"] == 2
+        assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
+
+
+def test_modes_that_need_mjx_are_named_on_c_mujoco():
+    with pytest.raises(ConfigError, match="mode 'ceiling' needs an MJX impl"):
+        bench.run_bench(load_config(overrides=TINY), ["ceiling"], ["mujoco"], [2])
+
+
+def test_bad_requests_are_named():
+    with pytest.raises(ConfigError, match="unknown mode 'fast'"):
+        bench.run_bench(load_config(), ["fast"], ["jax"], [2])
+    with pytest.raises(ConfigError, match="batches must be >= 1"):
+        bench.run_bench(load_config(), ["ceiling"], ["jax"], [0])
+
+
+def test_a_second_run_the_same_day_adds_its_rows(tmp_path):
+    """Two bench commands into one --out: the day's file keeps both runs' rows, each with its
+    own overrides; one run's progress saves replace that run's rows, not the other's."""
+    row = {"mode": "ceiling", "impl": "jax", "batch": 2, "steps_per_s": 1.0}
+    bench.write_results([row], ["a=1"], tmp_path, run_id="r1")
+    bench.write_results([row], ["a=1"], tmp_path, run_id="r1")  # r1's progress save
+    bench.write_results([row, {**row, "batch": 4}], ["b=2"], tmp_path, run_id="r2")
+    (path,) = tmp_path.glob("*.json")
+    rows = json.loads(path.read_text())["rows"]
+    assert [(r["run"], r["batch"], r["overrides"]) for r in rows] == [("r1", 2, ["a=1"]), ("r2", 2, ["b=2"]),
+                                                                      ("r2", 4, ["b=2"])]
+    path.write_text("not json")
+    with pytest.raises(ConfigError, match="not a bench results file"):
+        bench.write_results([row], [], tmp_path, run_id="r3")

@@ -1,0 +1,105 @@
+"""The controller closed with MJX physics: episodes hold the sphere through a whole gait
+cycle with the paper's noise and meet the paper's error bounds; C MuJoCo driven by the same
+controller reaches the same outcome."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
+
+from mjx_regrasp.backends import c_mujoco as mujoco_driver
+from mjx_regrasp.config import load_config
+from mjx_regrasp.controller import gait
+from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul
+from mjx_regrasp.study import experiments
+from mjx_regrasp.world.episode import Episode, metrics, rotation_about_x
+
+
+def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
+    m, log = mjx_batch
+    assert not m["dropped"].any() and not m["diverged"].any()
+    target = 4 * cfg.gait.rotation_step_rad
+    np.testing.assert_allclose(m["rotation_achieved_rad"], target, atol=ROTATION_TOL_RAD)
+    assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
+    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
+    assert (m["force_error_rms_n"] < FORCE_RMS_MAX_N).all()
+    assert (m["regrasps_completed"] == 4).all()
+    assert m["meets_bounds"].all()
+    # the noise really is there: measured forces scatter around the true ones by ~0.1 N
+    resid = log["measured_force_n"] - log["true_force_n"]
+    on = log["in_contact"]
+    assert 0.07 < resid[on].std() < 0.13
+
+
+def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
+    """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
+    sequential loop reach the MJX episode's outcome."""
+    m_mjx, _ = mjx_batch
+    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0, params)
+    m = metrics(final, cfg)
+    assert not bool(m["dropped"]) and not bool(m["diverged"])
+    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
+                                                               abs=ROTATION_TOL_RAD)
+    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
+    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
+    assert int(m["regrasps_completed"]) == 4
+
+
+def test_exploring_finger_keeps_the_touch_force(cfg, mjx_batch):
+    _, log = mjx_batch
+    sel = log["phase"] == gait.EXPLORE
+    act = log["active"][sel]
+    true_f = np.take_along_axis(log["true_force_n"][sel], act[:, None], 1)[:, 0]
+    assert abs(true_f.mean() - cfg.controller.touch_force_n) < 0.05
+    # measured 0.90 of explore cycles in contact: at 0.1 N the sliding tip lifts off briefly
+    # and the force loop brings it back (the paper's hybrid controller does the same)
+    assert (log["in_contact"][sel][np.arange(act.size), act]).mean() > 0.8
+
+
+def test_both_branches_of_the_hierarchy_occur_in_a_default_gait_cycle(mjx_batch):
+    """explore.stability_threshold (relative phi_s) is chosen so that the hierarchical
+    objective follows phi_s on some exploring cycles and phi_m on others."""
+    m, log = mjx_batch
+    frac = m["stability_branch_fraction"]
+    assert 0.0 < frac.mean() < 1.0
+    sel = log["phase"] == gait.EXPLORE
+    assert log["stability_branch"][sel].any() and not log["stability_branch"][sel].all()
+
+
+def test_the_estimate_is_scored_against_the_truth(mjx_batch):
+    """The estimator's error is reported (exact vision at the defaults: it follows the frames
+    closely) and the pose error stays the truth's against the commanded motion."""
+    m, log = mjx_batch
+    assert (m["estimate_pos_error_max_m"] > 0).all() and (m["estimate_rot_error_max_rad"] > 0).all()
+    assert (m["estimate_rot_error_rms_rad"] <= m["estimate_rot_error_max_rad"]).all()
+    assert (m["estimate_rot_error_max_rad"] < ORIENTATION_BOUND_RAD / 2).all()
+
+
+def test_rotation_about_x_unwraps_past_two_pi():
+    """rotation_achieved_rad sums the per-cycle turn about the object's own x axis, so a turn
+    of 7.5 rad reads 7.5 (a rotation vector of the total would wrap at pi)."""
+    q0 = quat_from_rotvec(jnp.array([0.3, -0.2, 0.1]))
+    steps = 150
+    qs = jax.vmap(lambda i: quat_mul(q0, quat_from_rotvec(jnp.array([0.05, 0.0, 0.0]) * i)))(jnp.arange(steps + 1))
+    total = jax.vmap(rotation_about_x)(qs[:-1], qs[1:]).sum()
+    assert abs(float(total) - 7.5) < 1e-3
+    assert abs(float(rotation_about_x(qs[0], qs[-1]))) < np.pi  # the wrapped reading
+
+
+def test_an_episode_with_vision_grade_pose_noise_holds(programs):
+    """1 mm / 0.01 rad white noise on every vision frame (per axis), the paper's tactile and
+    force noise, one finger visit at the default phase lengths: with the estimator the hand
+    holds the sphere within both of the paper's bounds (without it, the same noise dropped
+    98.6 % of such episodes, issue 12; over a whole gait cycle 63/64 episodes meet both,
+    docs/results.md, twelfth session; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
+    On C MuJoCo (the CPU default; the estimator and controller are the same program, and
+    MJX's closed loop is tested above)."""
+    cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=1", "noise.object_pos_std_m=0.001",
+                                 "noise.object_rot_std_rad=0.01"])
+    m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
+    assert not m["dropped"].any()
+    assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
+    assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
+    assert m["meets_bounds"].all()
+    assert (m["estimate_rot_error_rms_rad"] < 0.006).all() and (m["estimate_pos_error_rms_m"] < 0.5e-3).all()

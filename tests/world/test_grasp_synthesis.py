@@ -1,0 +1,110 @@
+"""Grasp synthesis (grasp_synthesis.py) for every shape at 3 and 7 cm, and the 6 cm cylinder:
+each constraint is checked again on the result by other code (C MuJoCo contacts at reset,
+forward kinematics, the controller's own force planner), and where no grasp exists the error
+names the constraint and by how much."""
+
+import math
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_regrasp.config import FINGERS, load_config
+from mjx_regrasp.controller import force_planner, grasp_quality, kinematics
+from mjx_regrasp.world import grasp_synthesis, scene
+
+IK_TOL_M = 1e-4  # grasp.ik_tolerance_m's default
+ASPECT = {"sphere": (0.5, 0.5, 0.5), "ellipsoid": (0.4, 0.5, 0.425), "capsule": (0.35, 0.35, 0.5),
+          "cylinder": (0.4, 0.4, 0.5), "egg": (0.38, 0.38, 0.5)}  # as sweeps/shapes.toml
+# measured: the 6 cm cylinder's reachable placements all put the middle finger's links inside
+# it (at best -2.79 mm), the 7 cm cylinder's its joints at their limits (docs/results.md)
+NO_GRASP = {("cylinder", 0.06): "brings a link too close", ("cylinder", 0.07): "puts a joint near its limit"}
+
+
+def _cfg(shape, size_m, *extra):
+    half = [round(a * size_m, 5) for a in ASPECT[shape]]
+    return load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}", *extra])
+
+
+CASES = [*((shape, size_m) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06)]
+
+
+@pytest.mark.parametrize("shape, size_m", CASES)
+def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m):
+    cfg = _cfg(shape, size_m)
+    if (shape, size_m) in NO_GRASP:
+        with pytest.raises(grasp_synthesis.GraspError, match=NO_GRASP[shape, size_m]) as e:
+            scene.make_scene(cfg)
+        assert "object.shape=" in str(e.value) and "mm" in str(e.value) or "range inside" in str(e.value)
+        return
+    sc = scene.make_scene(cfg)
+    g, kin, m, gc = sc.grasp, sc.kin, sc.mj_model, cfg.grasp
+    # reach: forward kinematics of the touching targets puts each tip on its point
+    tips = np.asarray(kinematics.tip_centres(kin, kinematics.joints_from_ctrl(kin, jnp.asarray(g.z_touch))))
+    want = g.contacts_palm_m + (np.asarray(kin.tip_radius_m)[:, None] - grasp_synthesis.TOUCH_DEPTH_M) * g.normals_palm
+    assert np.linalg.norm(tips - want, axis=1).max() <= IK_TOL_M
+    # margin: every actuator coordinate 5 % inside its range
+    lo, hi = np.asarray(kin.ctrl_lower), np.asarray(kin.ctrl_upper)
+    frac = (g.z_touch - lo) / (hi - lo)
+    assert np.minimum(frac, 1 - frac).min() >= gc.joint_margin
+    # clearance, and C MuJoCo at reset: four contacts, fingertip against object, nothing else
+    obj = m.geom(scene.OBJECT_GEOM).id
+    tip_geoms = {m.geom(f"{f}_tip").id for f in FINGERS}
+    gaps = grasp_synthesis.link_clearances(m, sc.qpos0, obj, tip_geoms)
+    assert min(gaps.values()) >= gc.link_clearance_m
+    d = scene.mj_reset(sc)
+    pairs = {tuple(sorted((c.geom1, c.geom2))) for c in d.contact[: d.ncon]}
+    assert pairs == {tuple(sorted((obj, t))) for t in tip_geoms}
+    # closure: the controller's force planner, every three-finger set, inside the cone fraction
+    half_angle = math.atan(cfg.object.friction)
+    for left_out in range(len(FINGERS)):
+        passive = jnp.arange(len(FINGERS)) != left_out
+        plan = force_planner.plan(jnp.asarray(g.contacts_palm_m), jnp.asarray(-g.normals_palm), passive, 1.0, 0.1)
+        for i in np.flatnonzero(np.asarray(passive)):
+            angle = math.acos(float(np.clip(np.asarray(plan.direction[i]) @ -g.normals_palm[i], -1, 1)))
+            assert angle <= gc.cone_fraction * half_angle + 1e-9, (FINGERS[i], math.degrees(angle))
+        sig = float(grasp_quality.sigma_min(jnp.asarray(g.contacts_palm_m), passive, cfg.controller.char_length_m))
+        assert sig >= gc.min_sigma
+    # the object sits where the grasp says, in the orientation it says
+    b = m.body(scene.OBJECT_BODY).id
+    pos_palm = sc.index.palm_rot.T @ (d.xpos[b] - sc.index.palm_pos)
+    np.testing.assert_allclose(pos_palm, g.object_pos_palm_m, atol=1e-9)
+
+
+def test_synthesis_is_deterministic_and_keeps_the_papers_grasp():
+    cfg = _cfg("sphere", 0.05)
+    scene._grasp_cached.cache_clear()
+    a = scene.grasp_for(cfg)
+    scene._grasp_cached.cache_clear()
+    b = scene.grasp_for(cfg)
+    np.testing.assert_array_equal(a.z_touch, b.z_touch)
+    np.testing.assert_array_equal(a.object_pos_palm_m, b.object_pos_palm_m)
+    # the 5 cm sphere keeps the hand-tuned grasp the paper's figures were reproduced with
+    np.testing.assert_allclose(a.object_pos_palm_m, grasp_synthesis.SEED_CENTRE_M)
+    np.testing.assert_allclose(a.azimuth_rad, grasp_synthesis.pattern(grasp_synthesis.SEED_SPREAD_RAD, 0.0))
+
+
+def test_explicit_grasp_values_are_used_as_given():
+    cfg = _cfg("sphere", 0.05, "grasp.object_pos_palm_m=[0.011, -0.041, 0.127]",
+               "grasp.azimuth_rad=[3.1, 1.3, 0.05, -1.3]")
+    g = scene.grasp_for(cfg)
+    np.testing.assert_allclose(g.object_pos_palm_m, [0.011, -0.041, 0.127])
+    np.testing.assert_allclose(g.azimuth_rad, [3.1, 1.3, 0.05, -1.3])
+
+
+def test_an_impossible_closure_names_the_cone():
+    # a slippery object: no contact pattern keeps the planned forces inside its cone
+    with pytest.raises(grasp_synthesis.GraspError, match=r"no contact pattern holds .* planned forces at \d\.\d\d "
+                                                         r"of the friction cone"):
+        scene.make_scene(_cfg("sphere", 0.05, "object.friction=0.1"))
+
+
+def test_turns_are_found_for_elongated_objects():
+    """A capsule across the grasp plane: the synthesis may turn it about the palm's y axis."""
+    g = scene.grasp_for(_cfg("capsule", 0.05))
+    q = np.asarray(g.object_quat_palm)
+    assert abs(np.linalg.norm(q) - 1) < 1e-12
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, q)
+    assert abs(r.reshape(3, 3)[1, 0]) > 0.999  # the turn axis (object x) stays along palm y
