@@ -109,13 +109,13 @@ def build_program(variants: list[Config], padded: int, with_log: bool, start: st
             models = None if not randomized else [
                 randomize.apply_mj(scenes[r].mj_model, randomized, rand[i], geom, body) for i, r in enumerate(rows)]
             s, log = driver.run(e, broadcast(p, len(e)) if shared else p, rows, with_log, models=models)
-            return s.acc, log
+            return s.score, log
 
         return Program(cfg, driver.ep, padded, with_log, run_c, lambda rows: (list(rows),), shared_params=shared,
                        randomized=randomized)
     shard = episode_sharding(cfg.sim.impl)
     put = (lambda x: x) if shard is None else (lambda x: jax.device_put(x, shard))
-    keep = (lambda s, log: (s.acc, log)) if with_log else (lambda s, log: (s.acc, None))
+    keep = (lambda s, log: (s.score, log)) if with_log else (lambda s, log: (s.score, None))
     if cfg.sim.impl != "jax" or start == "reset":
         if len(variants) > 1:
             raise ConfigError(f"sim.impl={cfg.sim.impl!r}: model variants cannot share one program")

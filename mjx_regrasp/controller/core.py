@@ -39,8 +39,10 @@ class ControllerCarry(NamedTuple):
     local: local_controller.ControllerState
     explore: exploration.ExploreState
     estimator: estimation.EstimatorState
-    ref_pos_m: jax.Array  # (3,) believed object pose at release: "rotate in place"
-    ref_quat: jax.Array  # (4,)
+    # the believed pose at release ("rotate in place"), without the estimator: its filter holds
+    # its own reference (corrected by every later frame), and these are None
+    ref_pos_m: jax.Array | None  # (3,)
+    ref_quat: jax.Array | None  # (4,)
     phi_s_ref: jax.Array  # (4,) phi_s of each three-finger set (all but finger i) at release
     release: reposition.ReleaseMemory  # fingertip directions at release (kept with gait.reposition)
 
@@ -118,49 +120,40 @@ class Controller:
     def init(self, z0: jax.Array, obs: Observation, params: ControlParams) -> ControllerCarry:
         ex = exploration.init(self.spec.explore, params.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
         es = estimation.init(obs, params.estimator, self.spec.vision_latency_cycles)
-        return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es, ref_pos_m=obs.object_pos_m,
-                               ref_quat=obs.object_quat, phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init())
+        own_ref = not self.spec.estimator.enabled
+        return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es,
+                               ref_pos_m=obs.object_pos_m if own_ref else None,
+                               ref_quat=obs.object_quat if own_ref else None,
+                               phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init())
+
+    def reference(self, c: ControllerCarry) -> tuple[jax.Array, jax.Array]:
+        """The believed pose at release, the one place it is held: the filter's reference with
+        the estimator, else the carry's."""
+        if self.spec.estimator.enabled:
+            return c.estimator.ref_pos_m, c.estimator.ref_quat
+        return c.ref_pos_m, c.ref_quat
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
              params: ControlParams) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
+        """One control cycle, block by block as the paper's diagram (each block gates itself
+        on the phase); returns (carry, servo targets (14,), what it decided and believed)."""
         p = params.controller
         ph = gait.at(self.schedule, t)
         hand = K.hand_state(self.kin, obs.joint_pos_rad)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs, hand)
-        fixed = ph.phase == gait.FIXED
         es, obj_pos, obj_quat = self.estimate_object(c.estimator, obs, ph, hand, est, params)
         fplan = self.force_plan(est, ph, params)
-        if self.spec.estimator.enabled:  # the filter's reference, corrected by every later frame
-            c = c._replace(ref_pos_m=es.ref_pos_m, ref_quat=es.ref_quat)
-        pose = self.pose_targets(c, obj_pos, obj_quat, ph, est)
-        # the grasp quality feeds Algorithm 1 (EXPLORE), the phi_s reference (FIXED) and the
-        # log; on other cycles it would be computed and thrown away
-        needs_quality = fixed | (ph.phase == gait.EXPLORE) | self.logged_cycle(t)
-        q = _when(needs_quality, lambda h, e, r: self.quality(h, e, ph, r, params), hand, est, c.phi_s_ref)
-        # sigma_min (an eigendecomposition) is only logged: Fig. 6's third curve
-        sigma_min = _when(self.logged_cycle(t), grasp_quality.sigma_min, est.point_m,
-                          jnp.arange(len(FINGERS)) != ph.next_active, p.char_length_m)
-        phi_s_ref = jnp.where(fixed, q.phi_s_sets, c.phi_s_ref)
+        pose = self.pose_targets(self.reference(c._replace(estimator=es)), obj_pos, obj_quat, ph, est)
+        q, sigma_min, phi_s_ref = self.quality(c.phi_s_ref, hand, est, ph, t, params)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
-        release = c.release
-        dx_return = jnp.zeros((len(FINGERS), 3))
-        returning = jnp.zeros(len(FINGERS), bool)
-        if self.spec.gait.reposition:
-            release = reposition.remember(release, fixed, hand.centres, obj_pos)
-            returning = (jnp.arange(len(FINGERS)) == ph.active) & (ph.phase == gait.RETURN)
-
-            def return_path(z, pos, quat, mem, touching, centres):
-                commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, z))
-                return reposition.step(self.spec.gait, self.schedule, self.spec.control_dt_s, ph, commanded,
-                                       pos, quat, mem, touching, centres)
-
-            dx_return = _when(ph.phase == gait.RETURN, return_path, local.z, obj_pos, obj_quat, release,
-                              obs.in_contact, hand.centres)
+        release, returning, dx_return = self.reposition(c.release, ph, local.z, hand, obs, obj_pos, obj_quat)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return, p.explorer_eq1_weight)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
                                          self.limit_aware(ph))
-        carry = ControllerCarry(local=local, explore=ex, estimator=es, ref_pos_m=pose.ref_pos_m,
-                                ref_quat=pose.ref_quat, phi_s_ref=phi_s_ref, release=release)
+        own_ref = not self.spec.estimator.enabled
+        carry = ControllerCarry(local=local, explore=ex, estimator=es,
+                                ref_pos_m=pose.ref_pos_m if own_ref else None,
+                                ref_quat=pose.ref_quat if own_ref else None, phi_s_ref=phi_s_ref, release=release)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=pose.ref_pos_m, target_quat=pose.target_quat,
                            phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=sigma_min, phi=q.phi,
@@ -199,8 +192,8 @@ class Controller:
             p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
         return _blend_plans(p3, p4, ph.blend)
 
-    def pose_targets(self, c: ControllerCarry, obj_pos: jax.Array, obj_quat: jax.Array, ph: gait.GaitPhase,
-                     est: local_controller.ContactEstimate) -> PoseTargets:
+    def pose_targets(self, reference: tuple[jax.Array, jax.Array], obj_pos: jax.Array, obj_quat: jax.Array,
+                     ph: gait.GaitPhase, est: local_controller.ContactEstimate) -> PoseTargets:
         """The target pose (the reference turned by the gait's rotation) and eq. 1.
 
         While the fixture holds the object there is no pose to control: the reference
@@ -209,15 +202,28 @@ class Controller:
         the servo targets against a welded object, cycle after cycle (measured: 0.6 mm of
         tracking noise then dropped the sphere in the first visit)."""
         fixed = ph.phase == gait.FIXED
-        ref_pos = jnp.where(fixed, obj_pos, c.ref_pos_m)
-        ref_quat = jnp.where(fixed, obj_quat, c.ref_quat)
+        ref_pos = jnp.where(fixed, obj_pos, reference[0])
+        ref_quat = jnp.where(fixed, obj_quat, reference[1])
         target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array(X_AXIS) * ph.rotation_rad))
         dp = local_controller.eq1_displacements(est.point_m, obj_pos, obj_quat, ref_pos, target_quat)
         return PoseTargets(ref_pos_m=ref_pos, ref_quat=ref_quat, target_quat=target_quat,
                            dp_m=jnp.where(fixed, 0.0, dp))
 
-    def quality(self, hand: K.HandState, est: local_controller.ContactEstimate, ph: gait.GaitPhase,
-                phi_s_ref: jax.Array, params: ControlParams) -> Quality:
+    def quality(self, phi_s_ref: jax.Array, hand: K.HandState, est: local_controller.ContactEstimate,
+                ph: gait.GaitPhase, t: jax.Array, params: ControlParams) -> tuple[Quality, jax.Array, jax.Array]:
+        """The grasp quality, sigma_min and the phi_s reference. The quality feeds Algorithm 1
+        (EXPLORE), the reference (FIXED: each set's phi_s at release) and the log; on other
+        cycles it is skipped and reads 0. sigma_min (an eigendecomposition) is only logged:
+        Fig. 6's third curve."""
+        fixed = ph.phase == gait.FIXED
+        needs_quality = fixed | (ph.phase == gait.EXPLORE) | self.logged_cycle(t)
+        q = _when(needs_quality, lambda h, e, r: self.quality_measures(h, e, ph, r, params), hand, est, phi_s_ref)
+        sigma_min = _when(self.logged_cycle(t), grasp_quality.sigma_min, est.point_m,
+                          jnp.arange(len(FINGERS)) != ph.next_active, params.controller.char_length_m)
+        return q, sigma_min, jnp.where(fixed, q.phi_s_sets, phi_s_ref)
+
+    def quality_measures(self, hand: K.HandState, est: local_controller.ContactEstimate, ph: gait.GaitPhase,
+                         phi_s_ref: jax.Array, params: ControlParams) -> Quality:
         """phi_m of every fingertip (at its sphere centre: a function of the measured joints
         alone, so the 3 mm tactile noise does not enter the finite differences), phi_s of the
         next passive set, and the objective for the active finger. phi_s is
@@ -254,6 +260,24 @@ class Controller:
 
         return jax.lax.cond(exploring, explore_step, hold, ex, q.phi, est.point_m[a], est.normal[a],
                             q.stability_branch.astype(jnp.int32))
+
+    def reposition(self, release: reposition.ReleaseMemory, ph: gait.GaitPhase, z: jax.Array, hand: K.HandState,
+                   obs: Observation, obj_pos: jax.Array, obj_quat: jax.Array):
+        """RETURN (gait.reposition only): remember each fingertip's direction at release; in
+        RETURN the active finger's path back to it, from its commanded (not measured) tip.
+        Returns (memory, which finger returns (4,), its Cartesian step (4, 3))."""
+        if not self.spec.gait.reposition:
+            return release, jnp.zeros(len(FINGERS), bool), jnp.zeros((len(FINGERS), 3))
+        release = reposition.remember(release, ph.phase == gait.FIXED, hand.centres, obj_pos)
+        returning = (jnp.arange(len(FINGERS)) == ph.active) & (ph.phase == gait.RETURN)
+
+        def return_path(z, pos, quat, mem, touching, centres):
+            commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, z))
+            return reposition.step(self.spec.gait, self.schedule, self.spec.control_dt_s, ph, commanded,
+                                   pos, quat, mem, touching, centres)
+
+        dx = _when(ph.phase == gait.RETURN, return_path, z, obj_pos, obj_quat, release, obs.in_contact, hand.centres)
+        return release, returning, dx
 
     def limit_aware(self, ph: gait.GaitPhase) -> jax.Array | None:
         """(4,) the fingers whose IK leaves out an actuator at its limit (kinematics.

@@ -166,7 +166,7 @@ def bench_sequential(cfg: Config, repeats: int = 1) -> dict:
     sc = scene_mod.make_scene(cfg)
     ep = Episode(sc, cfg)
     p = params_mod.from_config(cfg)
-    first, run = _timed(lambda: mujoco_driver.run_episode(ep, 0, p)[0].acc, repeats)
+    first, run = _timed(lambda: mujoco_driver.run_episode(ep, 0, p)[0].score, repeats)
     return _row("sequential", "mujoco", 1, cfg, ep, first, run)
 
 

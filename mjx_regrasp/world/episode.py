@@ -7,24 +7,7 @@ exploration key; cycle t's sensor noise uses fold_in(sensing key, t), visit v's 
 initial gradient fold_in(exploration key, v). Results therefore do not depend on batch or
 chunk size.
 
-Metrics per episode (names are the public contract):
-  dropped, diverged, rotation_achieved_rad, position_error_max_m,
-  orientation_error_max_rad, force_error_rms_n, regrasps_completed,
-  explore_phi_gain (per visit), explore_cycles (per visit), meets_bounds,
-  stability_branch_fraction, estimate_pos_error_max_m / _rms_m,
-  estimate_rot_error_max_rad / _rms_rad
-
-The pose error is the object's TRUE motion since release against the COMMANDED motion:
-the target is the true pose at release (the last welded cycle) turned in place by the
-gait's commanded rotation about the object's own x axis,
-    target_pos = p_true(release),  target_R = R_true(release) R_x(rotation commanded),
-    position error = |p_true - target_pos|, orientation error = angle(target_R^T R_true),
-maxima over the manipulation phases (RELAX on). Nothing the controller believes enters it,
-so a biased or noisy pose estimate cannot hide its own error. The estimate's own error
-(true minus believed pose, estimation.pose_error) is reported separately, over the same cycles.
-`rotation_achieved_rad` is the true rotation about the object's own x axis accumulated
-cycle by cycle (unwrapped: it passes 2 pi), up to a drop. `stability_branch_fraction` is
-the fraction of exploring cycles on which the objective followed phi_s.
+The metrics, each declared once, and what the pose error means: `scoring.py`.
 """
 
 from __future__ import annotations
@@ -42,6 +25,7 @@ from mjx_regrasp.controller.observation import Observation
 from mjx_regrasp.controller.spatial import quat_conj, quat_from_rotvec, quat_mul, quat_to_mat, quat_to_rotvec
 from mjx_regrasp.controller.spec import ControllerSpec
 from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world import scoring
 from mjx_regrasp.world import sensors as sensors_mod
 from mjx_regrasp.world.params import Params
 from mjx_regrasp.world.scene import Scene
@@ -54,33 +38,11 @@ def episode_key(seed: int, episode) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(seed), episode)
 
 
-class Accumulators(NamedTuple):
-    position_error_max_m: jax.Array
-    orientation_error_max_rad: jax.Array
-    force_err_sq_n2: jax.Array
-    force_err_count: jax.Array
-    dropped: jax.Array
-    diverged: jax.Array
-    regrasps_completed: jax.Array
-    explore_phi_gain: jax.Array  # (visits,)
-    explore_cycles: jax.Array  # (visits,)
-    rotation_achieved_rad: jax.Array  # unwrapped, accumulated per cycle
-    release_pos_m: jax.Array  # (3,) true pose at release (the last welded cycle)
-    release_quat: jax.Array  # (4,)
-    exploring_cycles: jax.Array
-    stability_cycles: jax.Array
-    est_pos_err_max_m: jax.Array
-    est_rot_err_max_rad: jax.Array
-    est_pos_err_sq_m2: jax.Array
-    est_rot_err_sq_rad2: jax.Array
-    est_count: jax.Array
-
-
 class EpisodeState(NamedTuple):
     data: object  # mjx.Data
     ctrl: ControllerCarry
     sensors: SensorState
-    acc: Accumulators
+    score: scoring.Score
     t: jax.Array
     key: jax.Array  # sensing key
     explore_key: jax.Array
@@ -125,23 +87,6 @@ class LogRow(NamedTuple):
     qpos: jax.Array  # (nq,) the physics state with episode.log_qpos, else (0,)
 
 
-class _Truth(NamedTuple):
-    """Ground truth of one physics state (scoring and logs only, never the controller)."""
-
-    pos: jax.Array
-    quat: jax.Array
-    found: jax.Array
-    force: jax.Array
-    contact: jax.Array
-    pos_err: jax.Array
-    ori_err: jax.Array
-    rotation_step: jax.Array  # rotation about the object's own x axis since the last cycle
-    target_pos: jax.Array
-    target_quat: jax.Array
-    est_pos_err: jax.Array
-    est_rot_err: jax.Array
-
-
 def controller_spec(cfg: Config) -> ControllerSpec:
     """What the controller is told of an experiment: its own sections, the control period,
     the cycles whose decisions are logged, and the vision latency (a real robot knows its
@@ -176,19 +121,9 @@ class Episode:
         sens = sensors_mod.init(self.scene, d0, key, params.noise)
         _, obs = observe(self.scene, sens, d0, jax.random.fold_in(key, INIT_STREAM), params.noise, jnp.asarray(0))
         p0, q0 = scene_mod.object_pose_palm(self.scene, d0)
-        v = self.schedule.visits
-        zero = jnp.asarray(0.0)
-        acc = Accumulators(
-            position_error_max_m=jnp.asarray(0.0), orientation_error_max_rad=jnp.asarray(0.0),
-            force_err_sq_n2=jnp.asarray(0.0), force_err_count=jnp.asarray(0),
-            dropped=jnp.asarray(False), diverged=jnp.asarray(False), regrasps_completed=jnp.asarray(0),
-            explore_phi_gain=jnp.zeros(max(v, 1)), explore_cycles=jnp.zeros(max(v, 1), jnp.int32),
-            rotation_achieved_rad=zero, release_pos_m=p0, release_quat=q0,
-            exploring_cycles=jnp.asarray(0), stability_cycles=jnp.asarray(0), est_pos_err_max_m=zero,
-            est_rot_err_max_rad=zero, est_pos_err_sq_m2=zero, est_rot_err_sq_rad2=zero, est_count=jnp.asarray(0),
-        )
+        score = scoring.init(self.schedule.visits, p0, q0)
         z0 = jnp.asarray(self.scene.ctrl0 if ctrl0 is None else ctrl0)
-        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs, params.control), sensors=sens, acc=acc,
+        return EpisodeState(data=d0, ctrl=self.controller.init(z0, obs, params.control), sensors=sens, score=score,
                             t=jnp.asarray(0), key=key, explore_key=explore_key)
 
     def control(self, s: EpisodeState, params: Params) -> tuple[Decision, jax.Array]:
@@ -209,26 +144,27 @@ class Episode:
     def finish(self, s: EpisodeState, d, dec: Decision):
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
         truth = self._truth(s, d, dec.info)  # once per cycle, shared by scoring and logging
-        acc = self._score(s, d, dec.info, truth)
+        cycle = scoring.cycle(s.score, s.t, d.qpos, dec.info, truth, self.schedule, self.cfg.episode)
+        score = scoring.update(s.score, cycle, s.t < self.schedule.fixed)
         row = self._log_row(s, dec.obs, dec.info, truth, d)
-        return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, acc=acc, t=s.t + 1), row
+        return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, score=score, t=s.t + 1), row
 
     def step(self, s: EpisodeState, params: Params, model=None) -> tuple[EpisodeState, LogRow]:
         dec, z = self.control(s, params)
         return self.finish(s, self.physics(s, z, model), dec)
 
-    def _truth(self, s: EpisodeState, d, info: ControlInfo) -> _Truth:
+    def _truth(self, s: EpisodeState, d, info: ControlInfo) -> scoring.Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
         found, force, cpos, _ = true_contacts(self.scene, d)
         welded = s.t < self.schedule.fixed  # this cycle's physics ran with the weld on
-        ref_pos = jnp.where(welded, pos, s.acc.release_pos_m)
-        ref_quat = jnp.where(welded, quat, s.acc.release_quat)
+        ref_pos = jnp.where(welded, pos, s.score.release_pos_m)
+        ref_quat = jnp.where(welded, quat, s.score.release_quat)
         target_quat = quat_mul(ref_quat, quat_from_rotvec(jnp.array(X_AXIS) * info.phase.rotation_rad))
         # the state this cycle's readings came from (before its physics): the estimate is of
         # it, and the turn since it is this cycle's step of the unwrapped rotation
         pos_seen, quat_seen = scene_mod.object_pose_palm(self.scene, s.data)
         est_pos_err, est_rot_err = estimation.pose_error(pos_seen, quat_seen, info.object_pos_m, info.object_quat)
-        return _Truth(
+        return scoring.Truth(
             pos=pos, quat=quat, found=found, force=force, contact=cpos,
             pos_err=jnp.linalg.norm(pos - ref_pos),
             ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
@@ -236,52 +172,12 @@ class Episode:
             est_pos_err=est_pos_err, est_rot_err=est_rot_err,
         )
 
-    def _score(self, s: EpisodeState, d, info: ControlInfo, tr: _Truth) -> Accumulators:
-        a, ph, ep = s.acc, info.phase, self.cfg.episode
-        found, force, pos_err, ori_err = tr.found, tr.force, tr.pos_err, tr.ori_err
-        diverged = a.diverged | ~jnp.all(jnp.isfinite(d.qpos))
-        released = s.t >= self.schedule.fixed
-        dropped = a.dropped | diverged | (released & ~(pos_err < ep.drop_distance_m))
-        manip = (ph.phase >= gait.RELAX) & ~dropped
-        fingers = jnp.arange(4)
-        passive = (fingers != ph.active) | (ph.phase == gait.REGRIP)
-        ferr = jnp.where(passive, info.planned_force_n - force, 0.0)
-        visit = jnp.maximum(ph.visit, 0)
-        end_explore = (ph.phase == gait.EXPLORE) & (ph.tau == self.schedule.explore - 1)
-        gain = info.phi - info.explore.phi_start
-        end_regrip = (ph.phase == gait.REGRIP) & (ph.tau == self.schedule.regrip - 1) & (s.t < self.schedule.total)
-        regripped = end_regrip & ~dropped & found[jnp.maximum(ph.active, 0)]
-        exploring = (ph.phase == gait.EXPLORE) & ~dropped
-        welded = s.t < self.schedule.fixed
-        return Accumulators(
-            position_error_max_m=jnp.where(manip, jnp.maximum(a.position_error_max_m, pos_err), a.position_error_max_m),
-            orientation_error_max_rad=jnp.where(manip, jnp.maximum(a.orientation_error_max_rad, ori_err),
-                                                a.orientation_error_max_rad),
-            force_err_sq_n2=a.force_err_sq_n2 + jnp.where(manip, (ferr**2).sum(), 0.0),
-            force_err_count=a.force_err_count + jnp.where(manip, passive.sum(), 0),
-            dropped=dropped, diverged=diverged,
-            regrasps_completed=a.regrasps_completed + regripped.astype(jnp.int32),
-            explore_phi_gain=a.explore_phi_gain.at[visit].set(jnp.where(end_explore, gain, a.explore_phi_gain[visit])),
-            explore_cycles=a.explore_cycles.at[visit].set(
-                jnp.where(end_explore, info.explore.converged_at, a.explore_cycles[visit])),
-            rotation_achieved_rad=a.rotation_achieved_rad + jnp.where(dropped, 0.0, tr.rotation_step),
-            release_pos_m=tr.target_pos, release_quat=jnp.where(welded, tr.quat, a.release_quat),
-            exploring_cycles=a.exploring_cycles + exploring.astype(jnp.int32),
-            stability_cycles=a.stability_cycles + (exploring & info.stability_branch).astype(jnp.int32),
-            est_pos_err_max_m=jnp.where(manip, jnp.maximum(a.est_pos_err_max_m, tr.est_pos_err), a.est_pos_err_max_m),
-            est_rot_err_max_rad=jnp.where(manip, jnp.maximum(a.est_rot_err_max_rad, tr.est_rot_err),
-                                          a.est_rot_err_max_rad),
-            est_pos_err_sq_m2=a.est_pos_err_sq_m2 + jnp.where(manip, tr.est_pos_err**2, 0.0),
-            est_rot_err_sq_rad2=a.est_rot_err_sq_rad2 + jnp.where(manip, tr.est_rot_err**2, 0.0),
-            est_count=a.est_count + manip.astype(jnp.int32),
-        )
-
-    def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: _Truth, d) -> LogRow:
+    def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: scoring.Truth, d) -> LogRow:
         contact_obj = (tr.contact - tr.pos) @ quat_to_mat(tr.quat)  # object frame: R^T (p - o)
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
             measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos,
-            target_pos_m=tr.target_pos, rotation_rad=s.acc.rotation_achieved_rad + tr.rotation_step,
+            target_pos_m=tr.target_pos, rotation_rad=s.score.acc["rotation_achieved_rad"] + tr.rotation_step,
             target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
             sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=tr.found,
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err, estimate_pos_error_m=tr.est_pos_err,
@@ -306,31 +202,8 @@ class Episode:
         return jax.lax.scan(block, self.init(d0, episode, params, ctrl0), None, length=self.n_logs)
 
 
-def metrics(final: EpisodeState | Accumulators, cfg: Config) -> dict[str, np.ndarray]:
+def metrics(final: EpisodeState | scoring.Score, cfg: Config) -> dict[str, np.ndarray]:
     """Per-episode metrics as numpy arrays (leading axis: episodes), from a final state or
-    its accumulators."""
-    a = jax.tree.map(np.asarray, final.acc if isinstance(final, EpisodeState) else final)
-    count = np.maximum(a.force_err_count, 1)
-    ep = cfg.episode
-    ok = ~a.dropped & ~a.diverged
-    out = {
-        "dropped": a.dropped, "diverged": a.diverged,
-        "rotation_achieved_rad": a.rotation_achieved_rad,
-        "position_error_max_m": a.position_error_max_m,
-        "orientation_error_max_rad": a.orientation_error_max_rad,
-        "force_error_rms_n": np.sqrt(a.force_err_sq_n2 / count),
-        "regrasps_completed": a.regrasps_completed,
-        "meets_bounds": ok & (a.position_error_max_m < ep.position_bound_m)
-        & (a.orientation_error_max_rad < ep.orientation_bound_rad),
-    }
-    est_n = np.maximum(a.est_count, 1)
-    out["stability_branch_fraction"] = a.stability_cycles / np.maximum(a.exploring_cycles, 1)
-    out["estimate_pos_error_max_m"] = a.est_pos_err_max_m
-    out["estimate_pos_error_rms_m"] = np.sqrt(a.est_pos_err_sq_m2 / est_n)
-    out["estimate_rot_error_max_rad"] = a.est_rot_err_max_rad
-    out["estimate_rot_error_rms_rad"] = np.sqrt(a.est_rot_err_sq_rad2 / est_n)
-    v = gait.schedule(controller_spec(cfg)).visits
-    for i in range(v):
-        out[f"explore_phi_gain_{i}"] = a.explore_phi_gain[..., i]
-        out[f"explore_cycles_{i}"] = a.explore_cycles[..., i]
-    return out
+    its score (scoring.METRICS)."""
+    score = final.score if isinstance(final, EpisodeState) else final
+    return scoring.report(score, cfg.episode, gait.schedule(controller_spec(cfg)).visits)

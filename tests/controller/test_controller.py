@@ -69,7 +69,7 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
         obs = noisy(clean, jax.random.PRNGKey(1))
         step, held, z_held, o, frames = _fixed_phase(ctl, z0, params, obs, jumps)
         ref = frames.mean(0) if enabled else frames[-1]
-        np.testing.assert_allclose(np.asarray(held.ref_pos_m), ref, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(ctl.reference(held)[0]), ref, atol=1e-6)
         # released: the next cycle's eq. 1 acts on the error against that reference
         t = jnp.asarray(ctl.spec.gait.fixed_cycles)
         _, z_next, _ = step(held, obs._replace(object_pos_m=o.object_pos_m + jnp.array([0.0, 3e-3, 0.0])), t,

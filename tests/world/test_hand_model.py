@@ -100,4 +100,4 @@ def test_the_controller_tests_hand_is_the_mjcf_hand_and_its_grasp(cfg):
     with np.load(hand_fixture.PATH) as stored:
         assert sorted(stored.files) == sorted(now), "rewrite it: MJX_REGRASP_WRITE_FIXTURES=1 pytest -k fixture"
         for k, v in now.items():
-            np.testing.assert_allclose(stored[k], v, atol=1e-6, err_msg=f"{k}: MJX_REGRASP_WRITE_FIXTURES=1 rewrites it")
+            np.testing.assert_allclose(stored[k], v, atol=1e-6, err_msg=f"{k}: MJX_REGRASP_WRITE_FIXTURES=1 writes it")
