@@ -11,10 +11,8 @@ import os
 import jax
 import pytest
 
-from mjx_regrasp.backends.runtime import enable_compilation_cache
+from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import load_config
-from mjx_regrasp.world import params as params_mod
-from mjx_regrasp.world import scene as scene_mod
 
 enable_compilation_cache()
 
@@ -22,7 +20,7 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 
 # pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules to
 # its workers in collection order: the slowest (MJX compiles; `--durations=0` on the 2-core
-# machine, 2026-12-15: 210, 137, 85, 85, 78, 61 s) go first, so the workers end together
+# machine) go first, so the workers end together
 SLOWEST_FIRST = ("test_sweep_backends.py", "test_sweep.py", "test_scene.py", "test_randomize.py", "test_episode.py",
                  "test_rollout.py")
 
@@ -41,6 +39,7 @@ def cfg():
 @pytest.fixture(scope="session")
 def params(cfg):
     """The default config's traced numbers (gains, Algorithm 1, the paper's noise)."""
+    from mjx_regrasp.world import params as params_mod
 
     return params_mod.from_config(cfg)
 
@@ -48,6 +47,7 @@ def params(cfg):
 @pytest.fixture(scope="session")
 def scene(cfg):
     """float32 MJX-JAX scene, as sweeps run it."""
+    from mjx_regrasp.world import scene as scene_mod
 
     return scene_mod.make_scene(cfg)
 
@@ -55,6 +55,7 @@ def scene(cfg):
 @pytest.fixture(scope="session")
 def scene64(cfg):
     """float64 scene for tight comparisons with C MuJoCo; use it only inside jax.enable_x64(True)."""
+    from mjx_regrasp.world import scene as scene_mod
 
     with jax.enable_x64(True):
         return scene_mod.make_scene(cfg)
@@ -72,6 +73,7 @@ def warp_scene():
         if os.environ.get("MJX_REGRASP_REQUIRE_WARP") == "1":  # CI: a missing backend is a failure
             pytest.fail("MJX_REGRASP_REQUIRE_WARP=1 but warp-lang is not installed")
         pytest.skip("warp-lang is not installed (pip install 'mjx-regrasp[warp]')")
+    from mjx_regrasp.world import scene as scene_mod
 
     return scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 

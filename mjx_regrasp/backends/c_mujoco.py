@@ -6,13 +6,18 @@ controller computes every episode's servo targets in one call, then a thread poo
 each episode's substeps in C (mj_step releases the GIL, so the threads run on all cores),
 then the next call scores the new states and computes the next targets. The controller
 sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
-Scripts that need a look inside the loop (scripts/gait_drift.py) pass `on_cycle`.
+
+The loop program fuses one cycle's finish (scoring the state the last targets led to) with
+the next cycle's control: one dispatch per cycle, the controller compiled once. Its first
+call has no state to score yet: it gets a zero Decision (`_placeholders`) and keeps the
+initial state (`first`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
@@ -22,6 +27,8 @@ import mujoco
 import numpy as np
 
 from mjx_regrasp.backends.xla import compiler_options
+from mjx_regrasp.config import Config
+from mjx_regrasp.world import randomize
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Decision, Episode, EpisodeState
 from mjx_regrasp.world.params import Params
@@ -92,12 +99,10 @@ class BatchDriver:
         return self._no_pending[n]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
-            models: Sequence[mujoco.MjModel] | None = None,
-            on_cycle: Callable[[int, EpisodeState, list[mujoco.MjData]], bool] | None = None):
+            models: Sequence[mujoco.MjModel] | None = None):
         """(final EpisodeState, log or None), both with a leading episode axis, as the MJX
         program gives. `params` has a leading episode axis; `models` (one per episode)
-        replace the variants' MjModels (edited copies); `on_cycle(t, state, datas)` runs
-        after each cycle and stops the episodes early by returning True."""
+        replace the variants' MjModels (edited copies)."""
         ep, sc0 = self.ep, self.scenes[0]
         episodes = np.asarray(episodes)
         variants = [self.scenes[r] for r in rows]
@@ -127,23 +132,48 @@ class BatchDriver:
                 s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, later)
                 if with_log and t % ep.log_every == ep.log_every - 1:
                     log.append(row)
-                if on_cycle is not None and on_cycle(t, s, datas):
-                    break
         # on the host: one XLA stack of thousands of rows (a long run logged finely) took
         # minutes to compile
         stacked = jax.tree.map(lambda *x: np.stack(x, axis=1), *log) if log else None
         return s, stacked
 
 
-def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None,
-                on_cycle: Callable[[int, EpisodeState, mujoco.MjData], bool] | None = None):
-    """One episode: (final EpisodeState, log with n_logs rows), as Episode.run does for MJX.
-
-    `model`: a C MuJoCo model to step instead of the scene's (an edited copy, e.g. other
-    gravity); `on_cycle(t, state, data)` as in BatchDriver.run, for this one episode."""
+def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None):
+    """One episode: (final EpisodeState, log with n_logs rows), as backends.mjx.run_episode
+    gives for MJX. `model`: a C MuJoCo model to step instead of the scene's (an edited copy,
+    e.g. other gravity)."""
     one = lambda tree: jax.tree.map(lambda a: a[0], tree)  # noqa: E731
-    hook = None if on_cycle is None else (lambda t, s, ds: on_cycle(t, one(s), ds[0]))
     driver = BatchDriver(ep, [ep.scene], nthread=1)
     s, log = driver.run([index], jax.tree.map(lambda a: jnp.asarray(a)[None], params), [0], with_log=True,
-                        models=None if model is None else [model], on_cycle=hook)
+                        models=None if model is None else [model])
     return one(s), None if log is None else one(log)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CMujocoBatch:
+    """A Backend: the driver over the variants' scenes; with `randomized` axes each episode
+    steps an edited copy of its variant's MjModel (its drawn friction, mass, size)."""
+
+    cfg: Config
+    episode: Episode
+    padded: int
+    with_log: bool
+    driver: BatchDriver
+    randomized: tuple = ()
+
+    def run(self, episodes, params: Params, variants: list[int], draws=None):
+        models = None
+        if self.randomized:
+            m0 = self.driver.scenes[0].mj_model
+            geom, body = m0.geom(scene_mod.OBJECT_GEOM).id, m0.body(scene_mod.OBJECT_BODY).id
+            models = [randomize.apply_mj(self.driver.scenes[r].mj_model, self.randomized, draws[i], geom, body)
+                      for i, r in enumerate(variants)]
+        s, log = self.driver.run(episodes, params, variants, self.with_log, models=models)
+        return s.score, log
+
+
+def build(variants: list[Config], padded: int, with_log: bool, randomized: tuple = ()) -> CMujocoBatch:
+    """impl 'mujoco': every variant's scene compiled by MuJoCo (no MJX model)."""
+    scenes = [scene_mod.make_scene(c) for c in variants]
+    driver = BatchDriver(Episode(scenes[0], variants[0]), scenes)
+    return CMujocoBatch(variants[0], driver.ep, padded, with_log, driver, randomized)

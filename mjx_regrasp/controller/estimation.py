@@ -37,9 +37,9 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       model reads the turn whole (per cycle against the true object, 4 episodes: 1.006 of
       it in MOVE, against 0.77 for "tips"), so k is left with the residual: MuJoCo's soft
       friction lets the object slip on the tips under its weight (0.2-0.3 mm/s,
-      scripts/hold_creep.py), which no odometry of the hand can see: the residual
+      tools/hold_creep.py), which no odometry of the hand can see: the residual
       accumulates as a drift (7e-3 rad per axis over 100 cycles, where a white residual of
-      the same size would give 1.2e-3; scripts/odometry_check.py), 10 times less with
+      the same size would give 1.2e-3; tools/odometry_check.py), 10 times less with
       MuJoCo's friction stiffened (sim.impratio = 100). Hence the drift rates, a slowly
       wandering slip per cycle that vision observes (docs/results.md: at impratio 10, case
       a's worst position error 1.1 -> 0.6 mm with them). They are off by default: the
@@ -47,7 +47,7 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       the creep factors (odom_scale_std and odom_scale_walk_std 0: k stays 0), since with
       the rolling model and that friction k has nothing to learn, and a k set by the first
       MOVE's noisy frames was case a's largest error (63/64 within both bounds without it,
-      53/64 with it; docs/results.md, twelfth session).
+      53/64 with it; docs/results.md).
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
       (L = noise.vision_latency_cycles, the latency the filter is built for), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the

@@ -4,7 +4,7 @@ flies back to where it held the object at release and comes down to just above t
 Why: with the paper's gait the fingers ride round with the object, one rotation step per
 visit and four per gait cycle, while Algorithm 1 slides the free tip only 1-2 mm per visit;
 after 6-7 regrasps the fore and middle fingers reach the ends of their workspace and the
-sphere drops (scripts/gait_drift.py). RETURN aims at the contact direction at release
+sphere drops (tools/limit_check.py shows the joints at their limits). RETURN aims at the contact direction at release
 (palm frame, about the tracked object centre) turned `gait.return_lead_steps` rotation
 steps against the turn: with a lead of one step, the four steps the finger is then carried
 until its next return take it from one step behind to three past its release direction.
@@ -25,7 +25,7 @@ closed on the commanded tip positions (FK of the servo targets), not the measure
 integrating a lagging finger's error into the targets overshoots and the tip lands hard
 (measured: 0.9 N, not 0.1 N).
 
-Tried and measured worse (2026-12-15, 8 episodes of 3 gait cycles, 5 cm sphere): coming in
+Measured worse (8 episodes of 3 gait cycles, 5 cm sphere): coming in
 along the remembered contact normal (or towards the centre) at 10-20 mm/s until the touch,
 up to 6 mm past the hover point: 0/8 held, against 8/8 with the hover point (the tip lands
 while EXPLORE starts, and the thumb's visit drops the object).

@@ -33,8 +33,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from mjx_regrasp.backends import c_mujoco as mujoco_driver
-from mjx_regrasp.backends import runtime
+from mjx_regrasp.backends import c_mujoco, runtime
 from mjx_regrasp.config import Config, ConfigError, config_from_dict, to_dict
 from mjx_regrasp.study.store import git_commit, library_versions, write_json
 from mjx_regrasp.world import params as params_mod
@@ -166,7 +165,7 @@ def bench_sequential(cfg: Config, repeats: int = 1) -> dict:
     sc = scene_mod.make_scene(cfg)
     ep = Episode(sc, cfg)
     p = params_mod.from_config(cfg)
-    first, run = _timed(lambda: mujoco_driver.run_episode(ep, 0, p)[0].score, repeats)
+    first, run = _timed(lambda: c_mujoco.run_episode(ep, 0, p)[0].score, repeats)
     return _row("sequential", "mujoco", 1, cfg, ep, first, run)
 
 

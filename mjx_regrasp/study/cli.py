@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from mjx_regrasp.backends.runtime import enable_compilation_cache, init_distributed
+from mjx_regrasp.backends.xla import enable_compilation_cache, init_distributed
 from mjx_regrasp.config import (
     FINGERS,
     ConfigError,
@@ -117,16 +117,16 @@ def _episode(args) -> int:
     return 0
 
 
-def _reproduce(args) -> int:
-    merged = {} if args.config is None else to_dict(load_config(args.config))
-    for sec, vals in experiments.REPRODUCE_DEFAULTS[args.figure].items():
+def _reproduce_figure(figure: str, config: str | None, overrides: list[str], out: Path) -> None:
+    merged = {} if config is None else to_dict(load_config(config))
+    for sec, vals in experiments.REPRODUCE_DEFAULTS[figure].items():
         merged.setdefault(sec, {}).update(vals)
-    cfg = resolve_impl(config_from_dict(merged, args.set))
-    out = fresh_dir(args.out)
+    cfg = resolve_impl(config_from_dict(merged, overrides))
+    out = fresh_dir(out)
     enable_compilation_cache()
     tmp = out.with_name(out.name + ".partial")
     tmp.mkdir(parents=True, exist_ok=True)
-    doc = experiments.reproduce(args.figure, cfg, tmp)
+    doc = experiments.reproduce(figure, cfg, tmp)
     publish(tmp, out)
     _print_summary(doc)
     if "fig5_fraction_within_bounds" in doc:
@@ -135,7 +135,33 @@ def _reproduce(args) -> int:
     if "mean_by_objective" in doc:
         for name, mm in doc["mean_by_objective"].items():
             print(f"  {name:15s} explore_phi_gain_0 {mm['explore_phi_gain_0']:.3f}")
-    print(f"wrote {out}/{args.figure}.png and {out}/metrics.json")
+    print(f"wrote {out}/{figure}.png and {out}/metrics.json")
+
+
+def _reproduce(args) -> int:
+    if args.figure != "all":
+        if args.only:
+            raise ConfigError("reproduce: --only goes with 'all'")
+        _reproduce_figure(args.figure, args.config, args.set, Path(args.out))
+        return 0
+    plan = experiments.reproduce_plan(args.only)  # every figure and shipped sweep, or those named
+    root = Path(args.out)
+    print(f"reproduce all: {', '.join(name for name, _ in plan)} into {root}/ (done ones are kept)")
+    for name, sweep_file in plan:
+        out = root / name
+        if sweep_file is None:
+            if (out / "metrics.json").is_file():
+                print(f"{name}: done ({out})")
+                continue
+            _reproduce_figure(name, args.config, args.set, out)
+            continue
+        if (out / "summary.csv").is_file():
+            print(f"{name}: done ({out})")
+            continue
+        print(f"{name}: mjx-regrasp sweep {sweep_file} --out {out}")
+        args_sweep = argparse.Namespace(file=str(sweep_file), out=str(out), set=args.set, resume=out.exists(),
+                                        no_progress=args.no_progress, coordinator=None)
+        _sweep(args_sweep)
     return 0
 
 
@@ -223,10 +249,13 @@ def build_parser() -> argparse.ArgumentParser:
     common(ep)
     ep.add_argument("--out", required=True)
     ep.set_defaults(func=_episode)
-    xp = sub.add_parser("reproduce", help="the paper's figures: fig5, fig6 or fig7")
+    xp = sub.add_parser("reproduce", help="the paper's figures (fig5, fig6, fig7), or all: those and every "
+                                          "shipped sweep, the results docs/results.md lists")
     common(xp)
-    xp.add_argument("figure", choices=["fig5", "fig6", "fig7"])
-    xp.add_argument("--out", required=True)
+    xp.add_argument("figure", choices=["fig5", "fig6", "fig7", "all"])
+    xp.add_argument("--out", required=True, help="the figure's folder; with all, the folder of one per result")
+    xp.add_argument("--only", nargs="+", metavar="NAME", help="with all: these results alone (fig5, paper, ...)")
+    xp.add_argument("--no-progress", action="store_true")
     xp.set_defaults(func=_reproduce)
     sp = sub.add_parser("sweep", help="run a sweep file into a resumable results store")
     sp.add_argument("file")

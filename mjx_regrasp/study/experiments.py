@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from mjx_regrasp.backends import runtime
-from mjx_regrasp.config import Config, config_from_dict, to_dict
+from mjx_regrasp.config import Config, ConfigError, config_from_dict, to_dict
 from mjx_regrasp.study import figures, stats, store
 from mjx_regrasp.study.sweep_spec import parse_sweep, point_config
 from mjx_regrasp.world import params as params_mod
@@ -47,11 +47,9 @@ def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: di
     """
     cfg = resolve_impl(cfg)
     idx = np.arange(cfg.episode.batch if batch is None else batch) if episodes is None else np.asarray(episodes)
-    # the form run_batch has always had: initial grasps from scene.reset, one Params for
-    # the batch
-    prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs, start="reset")
+    prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs)
     t0 = time.perf_counter()
-    acc, log = runtime.execute(prog, idx, params_mod.from_config(cfg), [0] * len(idx))
+    acc, log = runtime.execute(prog, idx, params_mod.broadcast(params_mod.from_config(cfg), len(idx)), [0] * len(idx))
     wall = time.perf_counter() - t0
     return metrics(acc, cfg), {k: np.asarray(v) for k, v in log._asdict().items()}, wall
 
@@ -98,6 +96,27 @@ REPRODUCE_DEFAULTS = {
     "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"max_visits": 1}, "explore": {"eta": 2e-4}},
     "fig7": {"episode": {"batch": 8, "log_every": 2}},
 }
+
+
+FIGURES = ("fig5", "fig6", "fig7")
+SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
+NOT_REPRODUCED = ("smoke",)  # the README's main job, not a result
+
+
+def reproduce_plan(only=None) -> list[tuple[str, Path | None]]:
+    """(name, sweep file or None for a figure) of every result `reproduce all` makes: the
+    paper's figures, then every shipped sweep file but the smoke test; `only` picks some."""
+    if not SWEEPS_DIR.is_dir():
+        raise ConfigError(f"reproduce all: needs the source tree's sweeps/ ({SWEEPS_DIR} does not exist)")
+    plan = [(f, None) for f in FIGURES] + [(p.stem, p) for p in sorted(SWEEPS_DIR.glob("*.toml"))
+                                         if p.stem not in NOT_REPRODUCED]
+    if only:
+        names = [n for n, _ in plan]
+        unknown = sorted(set(only) - set(names))
+        if unknown:
+            raise ConfigError(f"reproduce all --only: unknown {unknown}; choose from {names}")
+        plan = [item for item in plan if item[0] in only]
+    return plan
 
 
 def run_episodes(cfg: Config, out: Path) -> dict:

@@ -201,7 +201,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
 
     model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (the size makes its own model)
     model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
-    group_progs: dict[int, tuple[runtime.Program, dict]] = {}
+    group_progs: dict[int, tuple[runtime.Backend, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
         if g not in group_progs:

@@ -1,7 +1,7 @@
-"""A full episode as an init/step pair under lax.scan: sensors -> controller -> physics.
+"""A full episode, cycle by cycle: sensors -> controller -> (a backend's physics) -> score, log.
 
-The step reads mjx.Data only to observe (sensors, with noise from an explicit key) and to
-score (ground truth for the metrics); the controller sees Observations alone.
+Each cycle reads the physics state only to observe (sensors, with noise from an explicit key)
+and to score (ground truth for the metrics); the controller sees Observations alone.
 Keys: episode key = fold_in(PRNGKey(seed), episode index), split into a sensing and an
 exploration key; cycle t's sensor noise uses fold_in(sensing key, t), visit v's random
 initial gradient fold_in(exploration key, v). Results therefore do not depend on batch or
@@ -104,7 +104,10 @@ def rotation_about_x(q0, q):
 
 
 class Episode:
-    """init/step of one episode; `run` scans it (runtime.py vmaps, shards and jits it)."""
+    """One episode as init, then per cycle `control` (sensors and controller: the servo
+    targets) and, once a backend has stepped the physics to them, `finish` (score and log
+    the new state). The backends (backends/) run the physics between the two: MJX inside one
+    lax.scan, C MuJoCo on host threads."""
 
     def __init__(self, scene: Scene, cfg: Config | None = None):
         self.scene = scene
@@ -136,11 +139,6 @@ class Episode:
         ctrl, z, info = self.controller.step(s.ctrl, obs, t_ctrl, s.explore_key, params.control)
         return Decision(ctrl=ctrl, info=info, obs=obs, sensors=sens), z
 
-    def physics(self, s: EpisodeState, z: jax.Array, model=None):
-        """MJX: the weld switch for phase 1, then the substeps of one cycle."""
-        d = scene_mod.set_object_fixed(self.scene, s.data, s.t < self.schedule.fixed)
-        return scene_mod.step(self.scene, d, z, model)
-
     def finish(self, s: EpisodeState, d, dec: Decision):
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
         truth = self._truth(s, d, dec.info)  # once per cycle, shared by scoring and logging
@@ -148,10 +146,6 @@ class Episode:
         score = scoring.update(s.score, cycle, s.t < self.schedule.fixed)
         row = self._log_row(s, dec.obs, dec.info, truth, d)
         return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, score=score, t=s.t + 1), row
-
-    def step(self, s: EpisodeState, params: Params, model=None) -> tuple[EpisodeState, LogRow]:
-        dec, z = self.control(s, params)
-        return self.finish(s, self.physics(s, z, model), dec)
 
     def _truth(self, s: EpisodeState, d, info: ControlInfo) -> scoring.Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
@@ -185,21 +179,6 @@ class Episode:
             odom_scale=info.odom_scale, odom_rotvec_rad=info.odom_rotvec_rad, target_quat=tr.target_quat,
             qpos=d.qpos if self.cfg.episode.log_qpos else jnp.zeros(0, d.qpos.dtype),
         )
-
-    def run(self, d0, episode, params: Params, model=None, ctrl0: jax.Array | None = None):
-        """Scan the whole episode; returns (final state, decimated log with n_logs rows).
-
-        `model` (an mjx.Model, e.g. one episode's slice of a batched model) replaces the
-        scene's for the physics; `ctrl0` is then that model's initial servo targets."""
-
-        def block(s, _):
-            def inner(ss, _):
-                return self.step(ss, params, model)
-
-            s, rows = jax.lax.scan(inner, s, None, length=self.log_every)
-            return s, jax.tree.map(lambda x: x[-1], rows)
-
-        return jax.lax.scan(block, self.init(d0, episode, params, ctrl0), None, length=self.n_logs)
 
 
 def metrics(final: EpisodeState | scoring.Score, cfg: Config) -> dict[str, np.ndarray]:

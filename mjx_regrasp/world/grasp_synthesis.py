@@ -313,10 +313,10 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
         trees = reach_map(kin, g.joint_margin)
     fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
-    # every (turn, pattern) pair that passes closure (400 at most): a cap of 32 stopped the 7 cm
-    # sphere's search before its first placement with clearance (elevation 25 deg); the whole
-    # search of an object without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh
-    # process (6-7 cm cylinders, 2-core CPU, 2026-12-19)
+    # every (turn, pattern) pair that passes closure (400 at most): the 7 cm sphere's first
+    # placement with clearance comes after 32 of them (elevation 25 deg); the whole search of an
+    # object without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh process
+    # (6-7 cm cylinders, 2-core CPU)
     for quat, az, pts, nrm, c in itertools.chain([first], cands):
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:

@@ -118,8 +118,8 @@ def build_mj_model(cfg: Config, path: Path | None = None, object_pos_palm_m=None
     geom.mass = o.mass_kg
     geom.friction = [o.friction, o.torsional_friction_m, o.rolling_friction_m]
     # MuJoCo takes the larger of two geoms' frictions unless one has priority: without it a
-    # fingertip's mu = 1 would override any object friction below 1 (object.friction had no
-    # effect there before 2026-12-15). The object's values are the contact's.
+    # fingertip's mu = 1 would override any object friction below 1. The object's values are
+    # the contact's.
     geom.priority = OBJECT_PRIORITY
     spec.option.timestep = cfg.sim.timestep_s
     spec.option.iterations = cfg.sim.solver_iterations

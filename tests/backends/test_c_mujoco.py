@@ -5,7 +5,7 @@ driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
 import numpy as np
 from presets import POSITION_BOUND_M
 
-from mjx_regrasp.backends import c_mujoco as mujoco_driver
+from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import load_config
 from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scene as scene_mod
@@ -28,10 +28,10 @@ def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     returns to its contact direction at release, so over five gait cycles the fingers stay
     in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
     noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
-    round with the object, scripts/gait_drift.py.)"""
+    round with the object.)"""
     cfg = load_config(overrides=["sim.impl=jax", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
     sc = scene_mod.make_scene(cfg)
-    final, _ = mujoco_driver.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
+    final, _ = c_mujoco.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
     m = metrics(final, cfg)
     assert not bool(m["dropped"]) and not bool(m["diverged"])
     assert int(m["regrasps_completed"]) == 4 * MULTI_CYCLES

@@ -61,7 +61,9 @@ def test_the_persistent_cache_keeps_the_grasp_ik(tmp_path):
     """A second run loads the grasp synthesis's IK programs (0.2-0.9 s compiles each, under
     JAX's default 1 s threshold) from the persistent cache instead of compiling them again:
     even the smallest of them is kept."""
-    code = ("from mjx_regrasp import runtime, config, scene; runtime.enable_compilation_cache(); "
+    code = ("from mjx_regrasp import config; from mjx_regrasp.backends import xla; "
+            "from mjx_regrasp.world import scene; "
+            "xla.enable_compilation_cache(); "
             "scene.grasp_for(config.load_config(overrides=['sim.impl=mujoco']), None)")
     env = {**os.environ, "MJX_REGRASP_JAX_CACHE": str(tmp_path / "cache")}
     subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)

@@ -70,8 +70,8 @@ def _point_tips(pts, valid):
     return estimation.OdometryInput(centres_m=pts, rot=jnp.tile(jnp.eye(3), (4, 1, 1)), contact_m=pts, valid=valid)
 
 
-# the synthetic tips creep by construction (TIP_SHARE): the creep factors on, as they were by
-# default until the twelfth session (the default rolling model at impratio 100 has them off)
+# the synthetic tips creep by construction (TIP_SHARE): the creep factors on (for "tips"
+# odometry or creeping contacts; the default rolling model at impratio 100 has them off)
 CREEP_FACTORS = ["estimator.odom_scale_std=0.5", "estimator.odom_scale_walk_std=1e-3"]
 
 
@@ -148,7 +148,7 @@ def test_without_odometry_the_same_turn_lags():
 
 
 SLIP_RAD = (1e-4, 0.0, -5e-5)  # per cycle: MuJoCo's soft-friction creep at impratio 10 (docs/results.md)
-# the settings for creeping contacts (sim.impratio = 10, the default until the eleventh session):
+# the settings for creeping contacts (sim.impratio = 10):
 # the odometry's per-cycle noise and the drift states on; the default (impratio 100) has them off
 CREEPING = ["estimator.odom_rot_std_rad=3e-4", "estimator.odom_pos_std_m=1e-5"]
 DRIFT = [*CREEPING, "estimator.drift_pos_std_m=1e-6", "estimator.drift_rot_std_rad=3e-5",
@@ -157,8 +157,8 @@ NO_DRIFT = [*CREEPING, "estimator.drift_pos_std_m=0", "estimator.drift_rot_std_r
             "estimator.drift_pos_walk_std_m=0", "estimator.drift_rot_walk_std_rad=0"]
 
 
-# with the drift state, the last 100 cycles' RMS error was 0.77 of the error without it
-# (seed 0; seeds 1 and 2: 0.88, 0.81, when the test was written): the per-cycle odometry
+# with the drift state, the last 100 cycles' RMS error is 0.77 of the error without it
+# (seed 0; seeds 1 and 2: 0.88, 0.81): the per-cycle odometry
 # noise (3e-4 rad) already lets the filter follow a slip this slow, so the gain is modest
 DRIFT_RMS_RATIO = 0.95
 DRIFT_ATOL_RAD = 0.5 * float(np.linalg.norm(SLIP_RAD))  # 300 cycles of 0.01 rad frames

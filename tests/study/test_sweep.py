@@ -122,7 +122,7 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
 
 
 def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_counted(tmp_path):
-    """Issue 13: one closed-loop episode per shape (C MuJoCo physics, the paper's noise) holds
+    """One closed-loop episode per shape (C MuJoCo physics, the paper's noise) holds
     the object through a finger visit; a zipped axis sets shape and size together; the 6 cm
     cylinder, which has no grasp, is a counted point (no_grasp), not a crash."""
     shapes = [["sphere", [0.02, 0.02, 0.02]], ["ellipsoid", [0.016, 0.02, 0.017]],

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
 
-from mjx_regrasp.backends import c_mujoco as mujoco_driver
+from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import load_config
 from mjx_regrasp.controller import gait
 from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul
@@ -36,7 +36,7 @@ def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
     """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
     sequential loop reach the MJX episode's outcome."""
     m_mjx, _ = mjx_batch
-    final, _ = mujoco_driver.run_episode(Episode(scene, cfg), 0, params)
+    final, _ = c_mujoco.run_episode(Episode(scene, cfg), 0, params)
     m = metrics(final, cfg)
     assert not bool(m["dropped"]) and not bool(m["diverged"])
     assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
@@ -90,9 +90,9 @@ def test_rotation_about_x_unwraps_past_two_pi():
 def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     """1 mm / 0.01 rad white noise on every vision frame (per axis), the paper's tactile and
     force noise, one finger visit at the default phase lengths: with the estimator the hand
-    holds the sphere within both of the paper's bounds (without it, the same noise dropped
-    98.6 % of such episodes, issue 12; over a whole gait cycle 63/64 episodes meet both,
-    docs/results.md, twelfth session; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
+    holds the sphere within both of the paper's bounds (without it, the same noise drops
+    98.6 % of such episodes; over a whole gait cycle 63/64 episodes meet both,
+    docs/results.md; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
     On C MuJoCo (the CPU default; the estimator and controller are the same program, and
     MJX's closed loop is tested above)."""
     cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=1", "noise.object_pos_std_m=0.001",

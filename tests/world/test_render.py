@@ -42,7 +42,7 @@ def test_every_shape_renders(tmp_path, shape, half):
 
 
 def test_replay_writes_one_frame_per_log_row(tmp_path):
-    """Issue 13: an episode run with episode.log_qpos keeps its physics state; replay draws it
+    """An episode run with episode.log_qpos keeps its physics state; replay draws it
     at the log rate, to mp4 (the [video] extra) and to GIF, one frame per logged cycle."""
     cfg = load_config(overrides=[*TINY, "sim.impl=mujoco", "episode.batch=1", "episode.log_qpos=true",
                                  "object.shape=egg", "object.half_extents_m=[0.0228, 0.0228, 0.03]"])

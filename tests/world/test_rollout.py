@@ -10,7 +10,7 @@ from mjx_regrasp.world import scene as scene_mod
 FIXED, HOLD, SEED = 5, 10, 3
 # In float64 a batched and an unbatched run agree to the constraint solver's stopping
 # tolerance, which is relative: 1.6e-7 N at worst on one machine, 1.7e-6 N on a 5.49 N force
-# (3.1e-7 of it) on another (AMD EPYC, 2026-12-19; same jax, mujoco 4.1.0). A batching bug
+# (3.1e-7 of it) on another (AMD EPYC; same jax, mujoco 4.1.0). A batching bug
 # (one episode's noise or state leaking into another) moves values by far more.
 # In float32 the contact solve amplifies XLA's reordered sums to ~1e-2 N over 15 cycles, so
 # the check is made in x64.

@@ -129,7 +129,7 @@ def test_initial_grasp_touches_the_object_with_the_fingertips_only(scene, cfg):
 
 
 def test_a_link_inside_the_object_is_a_config_error():
-    # the grasp of earlier commits: the middle finger's middle link 1.4 mm inside the sphere
+    # a placement whose middle finger's middle link is 1.4 mm inside the sphere
     with pytest.raises(ConfigError, match=r"link mf_middle .* -1\.4\d mm .*grasp.link_clearance_m"):
         scene_mod.make_scene(load_config(overrides=["grasp.object_pos_palm_m=[0.01, -0.045, 0.13]"]))
 

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Issue 12's targets: one `mjx-regrasp episode` run per case, N noisy episodes each (default
-# 64, the e case N_E, default 8: 36 gait cycles) on sim.impl=IMPL (default mujoco: C MuJoCo on
-# all cores around the batched controller, the faster CPU backend, the same statistics as
-# MJX; on a GPU: IMPL=warp N=256 N_E=256, benchmarks/plans/sensing.sh).
-# Usage: bash scripts/sensing_targets.sh OUTDIR [CASE ...]   (default: every case)
+# The realistic-sensing cases (a-f, docs/results.md): one `mjx-regrasp episode` run per case, N
+# noisy episodes each (default 64, the e case N_E, default 8: 36 gait cycles) on sim.impl=IMPL
+# (default mujoco: C MuJoCo on all cores around the batched controller, the faster CPU
+# backend, the same statistics as MJX; on a GPU: IMPL=warp N=256 N_E=256).
+# Usage: bash tools/sensing_targets.sh OUTDIR [CASE ...]   (default: every case)
 # EXTRA="--set KEY=VALUE ..." is added to every case (e.g. another physics or estimator setting).
 set -euo pipefail
 OUT=${1:?OUTDIR}; shift

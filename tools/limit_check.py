@@ -3,7 +3,7 @@ start, the end of RELAX, mid-MOVE and the end of MOVE of every finger visit (C M
 batched controller, logged qpos). Why a finger cannot relax or carry a turn shows here: a
 relaxed finger that still presses its grip force with a joint at a limit.
 
-  .venv/bin/python scripts/limit_check.py --episodes 0,2,7 --set gait.rotation_step_rad=0.174533 \
+  .venv/bin/python tools/limit_check.py --episodes 0,2,7 --set gait.rotation_step_rad=0.174533 \
       --set gait.move_speed_rad_s=0.1090830782496456 --set gait.reposition=true
 """
 
@@ -12,11 +12,12 @@ import argparse
 import mujoco
 import numpy as np
 
-from mjx_regrasp.backends.runtime import enable_compilation_cache
+from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
 from mjx_regrasp.controller import gait
 from mjx_regrasp.study import experiments
 from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import controller_spec
 
 
 def main() -> None:
@@ -34,7 +35,7 @@ def main() -> None:
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in hinges]
     adr = model.jnt_qposadr[hinges]
     lo, hi = model.jnt_range[hinges].T
-    s = gait.schedule(cfg)
+    s = gait.schedule(controller_spec(cfg))
     print(f"forces in FINGERS order {FINGERS}; joints within {args.margin:.0%} of a range end (0 = lower, 1 = upper)")
     for i, e in enumerate(eps):
         print(f"episode {e}: worst orientation error {m['orientation_error_max_rad'][i]:.4f} rad, "

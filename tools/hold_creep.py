@@ -3,7 +3,7 @@ controller), in C MuJoCo: MuJoCo's friction is soft, so a sustained tangential l
 the weight) makes a slow slip. Prints the object's vertical displacement and each contact's
 angle out of the grasp plane once a second.
 
-    python scripts/hold_creep.py [--seconds 10] [--set sim.timestep_s=0.001 ...]
+    python tools/hold_creep.py [--seconds 10] [--set sim.timestep_s=0.001 ...]
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 gait phase, visit and active finger of the maximum over the manipulation phases, and the
 visits ranked by their maxima (C MuJoCo, the batched controller).
 
-  .venv/bin/python scripts/worst_visits.py --episodes 47,14,63 --set gait.cycles=36 \
+  .venv/bin/python tools/worst_visits.py --episodes 47,14,63 --set gait.cycles=36 \
       --set gait.reposition=true --set episode.log_every=5 [--out log.npz]
 
 The episode indices are the sweep's (their noise keys fold from the seed and the index), so
@@ -13,10 +13,11 @@ import argparse
 
 import numpy as np
 
-from mjx_regrasp.backends.runtime import enable_compilation_cache
+from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import FINGERS, load_config
 from mjx_regrasp.controller import gait
 from mjx_regrasp.study import experiments
+from mjx_regrasp.world.episode import controller_spec
 
 FIELDS = ("t", "phase", "active", "orientation_error_rad", "position_error_m", "true_force_n", "planned_force_n")
 
@@ -33,7 +34,7 @@ def main() -> None:
     m, log, wall = experiments.run_batch(cfg, episodes=eps)
     if args.out:
         np.savez_compressed(args.out, **{k: log[k] for k in FIELDS})
-    s = gait.schedule(cfg)
+    s = gait.schedule(controller_spec(cfg))
     t = log["t"][0]
     visit = np.asarray(gait.at(s, t).visit)  # the schedule's own visit index of each logged cycle
     print(f"{len(eps)} episodes in {wall:.0f} s; the metric is over every cycle, the log every {cfg.episode.log_every}")

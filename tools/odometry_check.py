@@ -3,7 +3,7 @@ rotation the odometry gave (before the creep factors k) against the object's tru
 in that cycle (from the logged physics state), per gait phase; then how the residual
 accumulates over windows of cycles (a white residual grows as sqrt(n), a drift as n).
 
-    .venv/bin/python scripts/odometry_check.py --episodes 4 [--set estimator.odometry=tips ...]
+    .venv/bin/python tools/odometry_check.py --episodes 4 [--set estimator.odometry=tips ...]
 
 C MuJoCo, the batched controller, every cycle logged (episode.log_every=1, log_qpos).
 """
@@ -15,12 +15,13 @@ import argparse
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_regrasp.backends.runtime import enable_compilation_cache
+from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import load_config
 from mjx_regrasp.controller import gait
 from mjx_regrasp.controller.spatial import quat_conj, quat_mul, quat_to_rotvec
 from mjx_regrasp.study import experiments
 from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import controller_spec
 
 WINDOWS = (10, 100, 400)  # cycles
 
@@ -70,7 +71,7 @@ def main(argv=None) -> None:
             turn = np.linalg.norm(true[:, sel].sum(1), axis=-1).mean()
             print(f"{f:21d}  {gait.PHASES[k]:8s} {sel.sum():7d}  {turn:15.4f}  {acc.mean():.4f}, {acc.max():.4f}"
                   f"{'':44s}{slide}")
-    sch = gait.schedule(cfg)
+    sch = gait.schedule(controller_spec(cfg))
     r = resid[:, sch.fixed + sch.settle:]  # from the gait's first visit on
     c = np.cumsum(r, axis=1)
     white = np.sqrt((r ** 2).mean())
