@@ -26,6 +26,9 @@ SLOWEST_FIRST = ("test_sweep_backends.py", "test_sweep.py", "test_scene.py", "te
 
 
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.suffix == ".ipynb":  # nbmake's notebook runs: whole episodes
+            item.add_marker(pytest.mark.slow)
     rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
 

@@ -42,7 +42,7 @@ def _package_imports(module: str) -> list[tuple[str, list[str]]]:
 
 def test_every_module_lives_in_a_wing():
     top = sorted(p.stem for p in PACKAGE.glob("*.py"))
-    assert top == ["__init__"], f"modules belong in a wing ({WINGS}), found {top}"
+    assert top == ["__init__", "__main__"], f"modules belong in a wing ({WINGS}), found {top}"
     assert {m.split(".")[0] for m in MODULES} == set(WINGS)
 
 

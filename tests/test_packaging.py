@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -27,7 +29,7 @@ def test_wheel_contains_models_and_entry_point(wheel):
     assert "mjx_regrasp/models/scene.xml" in names
     assert "mjx_regrasp/models/shadow_e3m5_right.xml" in names
     entry = [n for n in names if n.endswith("entry_points.txt")]
-    assert entry and "mjx-regrasp = mjx_regrasp.cli:main" in zipfile.ZipFile(wheel).read(entry[0]).decode()
+    assert entry and "mjx-regrasp = mjx_regrasp.study.cli:main" in zipfile.ZipFile(wheel).read(entry[0]).decode()
 
 
 def test_installed_wheel_loads_models_outside_the_source_tree(wheel, tmp_path):
@@ -36,7 +38,7 @@ def test_installed_wheel_loads_models_outside_the_source_tree(wheel, tmp_path):
         [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(site), str(wheel)], check=True
     )
     code = (
-        "import mjx_regrasp.scene as s, mjx_regrasp.config as c;"
+        "import mjx_regrasp.world.scene as s, mjx_regrasp.config as c;"
         "m = s.build_mj_model(c.load_config()); print(s.models_dir()); print(m.ngeom)"
     )
     res = subprocess.run(

@@ -3,6 +3,7 @@ the multi-cycle regrasping beyond the paper. The cross-check of the MJX episodes
 driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
 
 import numpy as np
+import pytest
 from presets import POSITION_BOUND_M
 
 from mjx_regrasp.backends import c_mujoco
@@ -10,6 +11,8 @@ from mjx_regrasp.config import load_config
 from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Episode, metrics
+
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
 

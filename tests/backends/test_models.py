@@ -11,6 +11,8 @@ from mjx_regrasp.backends import models
 from mjx_regrasp.config import load_config
 from mjx_regrasp.world import scene as scene_mod
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 def test_model_stack_batches_only_the_differing_fields(scene):
     """Stacked variants: each built model carries its own object fields, the rest is the

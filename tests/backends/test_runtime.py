@@ -6,11 +6,14 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from presets import SHORT, TINY_BASE
 
 from mjx_regrasp.backends import runtime
 from mjx_regrasp.config import load_config
 from mjx_regrasp.study import experiments, sweep_spec
+
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 
 def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results():

@@ -10,10 +10,13 @@ import sys
 
 import numpy as np
 import pandas as pd
+import pytest
 import tomli_w
 from presets import TINY_BASE, assert_equivalent, tiny_spec
 
 from mjx_regrasp.study import sweep
+
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 
 def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
@@ -36,7 +39,7 @@ def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_
     f.write_text(tomli_w.dumps(spec.as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    subprocess.run([sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
+    subprocess.run([sys.executable, "-m", "mjx_regrasp.study.cli", "sweep", str(f), "--out", str(out), "--no-progress"],
                    env=env, check=True, capture_output=True)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["devices"] == 2 and manifest["compile_groups"] == 1

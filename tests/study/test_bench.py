@@ -10,6 +10,8 @@ from mjx_regrasp.config import ConfigError, load_config
 from mjx_regrasp.study import bench
 from mjx_regrasp.study.cli import main
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 ROW_KEYS = {"mode", "impl", "batch", "steps_per_s", "episodes_per_s", "compile_s", "peak_memory_bytes", "device",
             "commit"}
 

@@ -2,7 +2,11 @@
 
 import json
 
+import pytest
+
 from mjx_regrasp.study.cli import main
+
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 SMALL = ["--set", "hold.batch=2", "--set", "hold.fixed_cycles=5", "--set", "hold.hold_cycles=10"]
 

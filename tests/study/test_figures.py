@@ -5,6 +5,8 @@ from presets import tiny_spec
 
 from mjx_regrasp.study import figures, sweep
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory, programs):

@@ -20,6 +20,8 @@ from mjx_regrasp.study import sweep
 from mjx_regrasp.study.figures import plot_sweep
 from mjx_regrasp.study.sweep_spec import parse_sweep
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 def test_store_layout_and_manifest(sweep_reference):
     episodes, out = sweep_reference
@@ -74,7 +76,7 @@ def test_sigkill_then_resume(tmp_path, sweep_reference):
     f = tmp_path / "s.toml"
     f.write_text(tomli_w.dumps(tiny_spec().as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
-    cmd = [sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress"]
+    cmd = [sys.executable, "-m", "mjx_regrasp.study.cli", "sweep", str(f), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 600
     # kill it as soon as the first chunk is on disk (between chunks or inside the next one)
@@ -110,7 +112,7 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
     f.write_text(tomli_w.dumps(tiny_spec(chunk_size=4).as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
     port = _free_port()
-    cmd = [sys.executable, "-m", "mjx_regrasp.cli", "sweep", str(f), "--out", str(out), "--no-progress",
+    cmd = [sys.executable, "-m", "mjx_regrasp.study.cli", "sweep", str(f), "--out", str(out), "--no-progress",
            "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id"]
     procs = [subprocess.Popen(cmd + [str(i)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for i in range(2)]

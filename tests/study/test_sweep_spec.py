@@ -88,7 +88,7 @@ def test_the_sweep_seed_seeds_every_episode_and_is_set_only_there():
 
 @pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper", "tracking"])
 def test_shipped_sweep_files_parse_and_validate(name):
-    spec = sweep_spec.load_sweep(Path(__file__).resolve().parent.parent / "sweeps" / f"{name}.toml")
+    spec = sweep_spec.load_sweep(Path(__file__).resolve().parents[2] / "sweeps" / f"{name}.toml")
     pts = sweep_spec.points(spec)
     assert pts and all(sweep_spec.point_config(spec, p) for p in pts)
     if name == "paper":

@@ -15,6 +15,8 @@ from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul
 from mjx_regrasp.study import experiments
 from mjx_regrasp.world.episode import Episode, metrics, rotation_about_x
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
     m, log = mjx_batch

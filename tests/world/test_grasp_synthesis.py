@@ -14,6 +14,8 @@ from mjx_regrasp.config import FINGERS, load_config
 from mjx_regrasp.controller import force_planner, grasp_quality, kinematics
 from mjx_regrasp.world import grasp_synthesis, scene
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 IK_TOL_M = 1e-4  # grasp.ik_tolerance_m's default
 ASPECT = {"sphere": (0.5, 0.5, 0.5), "ellipsoid": (0.4, 0.5, 0.425), "capsule": (0.35, 0.35, 0.5),
           "cylinder": (0.4, 0.4, 0.5), "egg": (0.38, 0.38, 0.5)}  # as sweeps/shapes.toml

@@ -17,6 +17,8 @@ from mjx_regrasp.world.params import section_from_config
 from mjx_regrasp.world.scene import build_hand_model
 from mjx_regrasp.world.sensors import read
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 POS_TOL_M = 1e-5  # float32 forward kinematics of a ~10 cm chain: ~1e-7 relative
 JAC_TOL_M = 1e-4  # per radian; float32 hinge axes and anchors after five rotations
 

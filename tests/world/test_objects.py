@@ -10,6 +10,8 @@ from scipy.spatial import ConvexHull
 from mjx_regrasp.config import load_config
 from mjx_regrasp.world import objects, scene
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 SURFACE_TOL_M = 1e-7  # bisection (60 halvings of 0.5 m) and float64 ray casting: far below any contact scale
 NORMAL_TOL = 1e-3  # finite-difference gradient of the signed distance, 1 um steps
 

@@ -13,6 +13,8 @@ from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Episode
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 def test_params_types_are_the_traced_fields_in_order():
     p = params_mod.from_config(config_from_dict({}))

@@ -17,6 +17,8 @@ from mjx_regrasp.study.sweep_spec import parse_sweep
 from mjx_regrasp.world import randomize, scene
 from mjx_regrasp.world.grasp_synthesis import GraspError
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 AXES = randomize.parse({"object.friction": {"low": 0.6, "high": 1.4},
                         "object.mass_kg": {"low": 0.03, "high": 0.12, "log": True}})
 

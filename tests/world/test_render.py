@@ -15,6 +15,8 @@ from mjx_regrasp.world.episode import Episode
 from mjx_regrasp.world.render import render_scene, replay
 from mjx_regrasp.world.scene import make_scene
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 
 def test_render_scene_png(tmp_path, cfg):
     path = render_scene(cfg, tmp_path / "scene.png", width=320, height=240)

@@ -3,9 +3,12 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_regrasp.world import rollout
 from mjx_regrasp.world import scene as scene_mod
+
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 FIXED, HOLD, SEED = 5, 10, 3
 # In float64 a batched and an unbatched run agree to the constraint solver's stopping

@@ -16,6 +16,8 @@ from mjx_regrasp.controller import kinematics
 from mjx_regrasp.world import grasp_synthesis
 from mjx_regrasp.world import scene as scene_mod
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 TIPS = {f"{f}_tip" for f in FINGERS}
 
 

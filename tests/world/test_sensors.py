@@ -15,6 +15,8 @@ from mjx_regrasp.world import sensors
 from mjx_regrasp.world.params import section_from_config
 from mjx_regrasp.world.sensors import read
 
+pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
 NO_NOISE = section_from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0))
 DEFAULT_NOISE = section_from_config(NoiseConfig())
 FORCE_TOL_N = 2e-3  # MJX float32 contact sensor vs mj_contactForce on the same state
