@@ -296,8 +296,8 @@ class Chunk:
         return f"g{self.group:03d}_c{self.index:05d}.parquet"
 
 
-# chunk_size = "auto": episodes per device and call. Measured on one H100 (benchmarks/results/
-# h100_20261214): 38 episodes/s at 1024, 105 at 4096; on the 2-core CPU larger batches gain little.
+# chunk_size = "auto": episodes per device and call. Measured on one H100 (docs/results.md):
+# 38 episodes/s at 1024, 105 at 4096; on the 2-core CPU larger batches gain little.
 AUTO_CHUNK = {"cpu": 64, "gpu": 4096, "cuda": 4096, "rocm": 4096, "tpu": 4096}
 
 
