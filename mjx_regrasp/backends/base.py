@@ -17,14 +17,15 @@ from mjx_regrasp.world.scoring import Score
 class Backend(Protocol):
     """A batch program for model variants of one static config (`cfg`, the first variant's).
 
-    `run(episodes (padded,), params (padded, ...), variants (padded,), draws (padded, R) or
-    None)` runs exactly `padded` episodes: their indices (which fold their keys), their traced
-    numbers, the model variant each one uses and, with `randomized` axes, each one's drawn
-    object values. It returns (their scores, their logs or None)."""
+    `run(episodes (P,), params (P, ...), variants (P,), draws (P, R) or None)` runs P
+    episodes: their indices (which fold their keys), their traced numbers, the model variant
+    each one uses and, with `randomized` axes, each one's drawn object values. It returns
+    (their scores, their logs or None). P is `padded` (MJX: the compiled shape), or any number
+    where `padded` is None (C MuJoCo: its controller runs in fixed blocks)."""
 
     cfg: Config
     episode: Episode
-    padded: int
+    padded: int | None
     with_log: bool
     randomized: tuple  # world.randomize.Axis: per-episode model values
 

@@ -75,14 +75,19 @@ def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, 
     return _strong(s), row, _strong(dec), z
 
 
+CONTROLLER_BLOCK = 8  # episodes per controller call: the one program shape, whatever the batch
+
+
 class BatchDriver:
     """Episodes of one Episode program on C MuJoCo; `scenes` are the model variants (each
     episode names its row), compiled for impl 'mujoco' or any other impl (their MjModel)."""
 
-    def __init__(self, ep: Episode, scenes: Sequence[scene_mod.Scene], nthread: int | None = None):
+    def __init__(self, ep: Episode, scenes: Sequence[scene_mod.Scene], nthread: int | None = None,
+                 block: int = CONTROLLER_BLOCK):
         self.ep = ep
         self.scenes = list(scenes)
         self.nthread = max(1, nthread or os.cpu_count() or 1)
+        self.block = block
         opts = compiler_options(ep.cfg.sim)
         self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
@@ -102,23 +107,38 @@ class BatchDriver:
             models: Sequence[mujoco.MjModel] | None = None):
         """(final EpisodeState, log or None), both with a leading episode axis, as the MJX
         program gives. `params` has a leading episode axis; `models` (one per episode)
-        replace the variants' MjModels (edited copies)."""
+        replace the variants' MjModels (edited copies).
+
+        The controller runs in blocks of `block` episodes (the last padded with copies of the
+        last episode), one compiled program of that shape whatever the batch: an episode's
+        values depend on its config, seed and index alone, not on the batch, chunk or process
+        it runs in, nor on the episodes beside it (tests/backends/test_c_mujoco.py)."""
         ep, sc0 = self.ep, self.scenes[0]
         episodes = np.asarray(episodes)
+        n = len(episodes)
         variants = [self.scenes[r] for r in rows]
         models = [v.mj_model for v in variants] if models is None else list(models)
         datas = [scene_mod.mj_reset(v) for v in variants]
-        ctrl0 = jnp.asarray(np.stack([v.ctrl0 for v in variants]))
-        view = MjView.stack(datas)
-        s = self._init(view, jnp.asarray(episodes), params, ctrl0)
-        s, _, pending, z = self._cycle(s, view, self._placeholders(s, params), params, np.asarray(True))
+        ctrl0 = np.stack([v.ctrl0 for v in variants])
+        params = jax.tree.map(np.asarray, params)
+        blocks = block_rows(n, self.block)
+        block_params = [jax.tree.map(lambda a, idx=idx: a[idx], params) for idx in blocks]
+
+        def views():
+            return [MjView.stack([datas[i] for i in idx]) for idx in blocks]
+
+        states, pendings, zs = [], [], []
+        for idx, p, v in zip(blocks, block_params, views()):
+            s = self._init(v, jnp.asarray(episodes[idx]), p, jnp.asarray(ctrl0[idx]))
+            s, _, pending, z = self._cycle(s, v, self._placeholders(s, p), p, np.asarray(True))
+            states.append(s), pendings.append(pending), zs.append(z)
         later = np.asarray(False)
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
-        shares = np.array_split(np.arange(len(datas)), min(self.nthread, len(datas)))
-        log = []
+        shares = np.array_split(np.arange(n), min(self.nthread, n))
+        log: list[list] = [[] for _ in blocks]
         with ThreadPoolExecutor(len(shares)) as pool:
             for t in range(ep.n_cycles):
-                targets, fixed = np.asarray(z), int(t < ep.schedule.fixed)
+                targets, fixed = np.concatenate([np.asarray(z) for z in zs]), int(t < ep.schedule.fixed)
 
                 def physics(idx, targets=targets, fixed=fixed):
                     for i in idx:
@@ -129,13 +149,23 @@ class BatchDriver:
                             mujoco.mj_step(m, d)
 
                 list(pool.map(physics, shares))
-                s, row, pending, z = self._cycle(s, MjView.stack(datas), pending, params, later)
-                if with_log and t % ep.log_every == ep.log_every - 1:
-                    log.append(row)
+                for b, (p, v) in enumerate(zip(block_params, views())):
+                    states[b], row, pendings[b], zs[b] = self._cycle(states[b], v, pendings[b], p, later)
+                    if with_log and t % ep.log_every == ep.log_every - 1:
+                        log[b].append(row)
+        s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *states)
+        if not with_log or not log[0]:
+            return s, None
         # on the host: one XLA stack of thousands of rows (a long run logged finely) took
         # minutes to compile
-        stacked = jax.tree.map(lambda *x: np.stack(x, axis=1), *log) if log else None
-        return s, stacked
+        stacked = [jax.tree.map(lambda *x: np.stack(x, axis=1), *rows) for rows in log]
+        return s, jax.tree.map(lambda *x: np.concatenate(x)[:n], *stacked)
+
+
+def block_rows(n: int, block: int) -> list[np.ndarray]:
+    """Episode rows 0..n-1 in consecutive blocks of `block`, the last padded with n - 1."""
+    pad = np.concatenate([np.arange(n), np.full(-n % block, n - 1)]).astype(int)
+    return [pad[i:i + block] for i in range(0, len(pad), block)]
 
 
 def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None):
@@ -156,7 +186,7 @@ class CMujocoBatch:
 
     cfg: Config
     episode: Episode
-    padded: int
+    padded: None  # any number of episodes: the driver runs the controller in fixed blocks
     with_log: bool
     driver: BatchDriver
     randomized: tuple = ()
@@ -172,8 +202,8 @@ class CMujocoBatch:
         return s.score, log
 
 
-def build(variants: list[Config], padded: int, with_log: bool, randomized: tuple = ()) -> CMujocoBatch:
-    """impl 'mujoco': every variant's scene compiled by MuJoCo (no MJX model)."""
+def build(variants: list[Config], padded: None, with_log: bool, randomized: tuple = ()) -> CMujocoBatch:
+    """impl 'mujoco': every variant's scene compiled by MuJoCo (no MJX model); any batch size."""
     scenes = [scene_mod.make_scene(c) for c in variants]
     driver = BatchDriver(Episode(scenes[0], variants[0]), scenes)
-    return CMujocoBatch(variants[0], driver.ep, padded, with_log, driver, randomized)
+    return CMujocoBatch(variants[0], driver.ep, None, with_log, driver, randomized)

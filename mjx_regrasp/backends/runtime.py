@@ -60,6 +60,8 @@ def program(variants: list[Config], padded: int, with_log: bool, programs: dict 
     backend's builder (kept in `programs` when it is a dict). `sim.impl = "auto"` is resolved
     here at the latest."""
     variants = [resolve_impl(c) for c in variants]
+    if variants[0].sim.impl == "mujoco":
+        padded = None  # any batch: the controller runs in fixed blocks
     key = program_key(variants, padded, with_log, randomized=randomized)
     prog = None if programs is None else programs.get(key)
     if prog is None:
@@ -76,9 +78,10 @@ def execute(prog: Backend, episodes, params: Params, variant_rows: list[int], ra
     (scores, logs or None) as numpy arrays of n rows."""
     episodes = np.asarray(episodes)
     n = len(episodes)
-    if not 0 < n <= prog.padded:
-        raise ValueError(f"execute: {n} episodes for a program of {prog.padded}")
-    pad = np.concatenate([np.arange(n), np.full(prog.padded - n, n - 1)]).astype(int)
+    size = n if prog.padded is None else prog.padded
+    if not 0 < n <= size:
+        raise ValueError(f"execute: {n} episodes for a program of {size}")
+    pad = np.concatenate([np.arange(n), np.full(size - n, n - 1)]).astype(int)
     p = jax.tree.map(lambda a: jnp.asarray(a)[pad], params)
     draws = None
     if prog.randomized:

@@ -96,12 +96,16 @@ def config_from_dict(data: Mapping[str, Any], overrides: Sequence[str] = ()) -> 
 def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
     """A TOML file as a dict; a missing or malformed file is a ConfigError naming it."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{what} {p} is a folder; expected a TOML file")
     if not p.is_file():
         raise ConfigError(f"{what} {p} does not exist")
     try:
-        return tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {p} is not a text (UTF-8) TOML file") from None
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{what} {p}: invalid TOML: {e}") from e
+        raise ConfigError(f"{what} {p}: invalid TOML: {e}") from None
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:

@@ -29,8 +29,8 @@ from mjx_regrasp.config import (
     read_toml,
     to_dict,
 )
-from mjx_regrasp.study import bench, experiments, figures
-from mjx_regrasp.study.store import fresh_dir, publish, write_json
+from mjx_regrasp.study import bench, experiments, figures, limits
+from mjx_regrasp.study.store import fresh_dir, staging, write_json
 from mjx_regrasp.study.sweep import run_sweep
 from mjx_regrasp.study.sweep_spec import load_sweep
 from mjx_regrasp.world import rollout, scene
@@ -49,6 +49,8 @@ def _hold(args) -> int:
         raise ConfigError("hold: sim.impl 'mujoco' has no grasp-and-hold rollout; use 'jax' or 'warp' "
                           "(the episode and sweep commands run on C MuJoCo)")
     h = cfg.hold
+    limits.check_batch(h.batch, cfg, with_log=True, what="hold.batch",
+                       n_logs=h.fixed_cycles + h.hold_cycles)
     out = fresh_dir(args.out) if args.out else None
     enable_compilation_cache()
     t0 = time.perf_counter()
@@ -86,10 +88,10 @@ def _hold(args) -> int:
           f"max {np.nanmax(drift) * 1e3:.2f} mm; dropped {int(dropped.sum())}/{h.batch}, "
           f"non-finite {int((~finite).sum())}/{h.batch}")
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        table.to_csv(out / "hold_summary.csv")
-        write_json(out / "hold.json",
-                   {"config": to_dict(cfg), "drift_m": drift.tolist(), "dropped": dropped.tolist(), "wall_s": wall})
+        with staging(out) as tmp:
+            table.to_csv(tmp / "hold_summary.csv")
+            write_json(tmp / "hold.json",
+                       {"config": to_dict(cfg), "drift_m": drift.tolist(), "dropped": dropped.tolist(), "wall_s": wall})
         print(f"wrote {out}/hold_summary.csv, {out}/hold.json")
     return 0
 
@@ -105,15 +107,37 @@ def _print_summary(doc: dict) -> None:
 
 
 def _episode(args) -> int:
+    if args.from_store is not None:
+        return _episode_from_store(args)
+    if args.point is not None or args.episode is not None:
+        raise ConfigError("episode: --point and --episode go with --from-store DIR")
     cfg = resolve_impl(load_config(args.config, args.set))
-    out = fresh_dir(args.out)
+    fresh_dir(args.out)
     enable_compilation_cache()
-    tmp = out.with_name(out.name + ".partial")
-    tmp.mkdir(parents=True, exist_ok=True)
-    doc = experiments.run_episodes(cfg, tmp)
-    publish(tmp, out)
+    with staging(args.out) as tmp:
+        doc = experiments.run_episodes(cfg, tmp)
     _print_summary(doc)
-    print(f"wrote {out}/metrics.json and plots")
+    print(f"wrote {args.out}/metrics.json and plots")
+    return 0
+
+
+def _episode_from_store(args) -> int:
+    """One episode of a sweep store again, exactly (its config, seed, index and drawn values):
+    its metrics against the store's row, its traces, and with --set episode.log_qpos=true
+    its log for `mjx-regrasp replay`."""
+    if args.point is None or args.episode is None:
+        raise ConfigError("episode --from-store DIR needs --point P and --episode N")
+    if args.config is not None:
+        raise ConfigError("episode --from-store: the store's config is used; --config is not taken")
+    fresh_dir(args.out)
+    enable_compilation_cache()
+    with staging(args.out) as tmp:
+        doc = experiments.rerun_store_episode(Path(args.from_store), args.point, args.episode, tmp, args.set)
+    _print_summary(doc)
+    same = doc["matches_store"]
+    print(f"point {args.point}, episode {args.episode}: "
+          + ("the same values as the store's row" if same else f"differs from the store's row in {same}"))
+    print(f"wrote {args.out}/metrics.json and plots")
     return 0
 
 
@@ -122,12 +146,10 @@ def _reproduce_figure(figure: str, config: str | None, overrides: list[str], out
     for sec, vals in experiments.REPRODUCE_DEFAULTS[figure].items():
         merged.setdefault(sec, {}).update(vals)
     cfg = resolve_impl(config_from_dict(merged, overrides))
-    out = fresh_dir(out)
+    fresh_dir(out)
     enable_compilation_cache()
-    tmp = out.with_name(out.name + ".partial")
-    tmp.mkdir(parents=True, exist_ok=True)
-    doc = experiments.reproduce(figure, cfg, tmp)
-    publish(tmp, out)
+    with staging(out) as tmp:
+        doc = experiments.reproduce(figure, cfg, tmp)
     _print_summary(doc)
     if "fig5_fraction_within_bounds" in doc:
         print(f"  fig5 window (relax R + rotate): {doc['fig5_fraction_within_bounds']:.1%} of episodes within "
@@ -160,7 +182,7 @@ def _reproduce(args) -> int:
             continue
         print(f"{name}: mjx-regrasp sweep {sweep_file} --out {out}")
         args_sweep = argparse.Namespace(file=str(sweep_file), out=str(out), set=args.set, resume=out.exists(),
-                                        no_progress=args.no_progress, coordinator=None)
+                                        no_progress=args.no_progress, coordinator=None, config=args.config)
         _sweep(args_sweep)
     return 0
 
@@ -168,7 +190,7 @@ def _reproduce(args) -> int:
 def _sweep(args) -> int:
     if args.coordinator:  # first: sim.impl=auto asks JAX for its backend while the file loads
         init_distributed(args.coordinator, args.num_processes, args.process_id)
-    spec = load_sweep(args.file, args.set)
+    spec = load_sweep(args.file, args.set, base_config=args.config)
     out = Path(args.out)
     enable_compilation_cache()
     run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
@@ -197,6 +219,7 @@ def _plot(args) -> int:
         except ValueError:
             raise ConfigError(f"--trace {t!r}: expected POINT:EPISODE, e.g. 0:3") from None
         picks.append((p, e))
+    experiments.check_store_episodes(store, picks)  # before anything is drawn
     paths = figures.plot_sweep(store)
     if picks:
         enable_compilation_cache()
@@ -245,9 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     common(hp)
     hp.add_argument("--out", help="directory for hold_summary.csv and hold.json")
     hp.set_defaults(func=_hold)
-    ep = sub.add_parser("episode", help="run a batch of full episodes; writes metrics.json and plots")
+    ep = sub.add_parser("episode", help="run a batch of full episodes, or one of a sweep store again "
+                                        "(--from-store); writes metrics.json and plots")
     common(ep)
     ep.add_argument("--out", required=True)
+    ep.add_argument("--from-store", metavar="DIR", help="a sweep store: re-run one of its episodes exactly")
+    ep.add_argument("--point", type=int, help="with --from-store: the point")
+    ep.add_argument("--episode", type=int, help="with --from-store: the episode index")
     ep.set_defaults(func=_episode)
     xp = sub.add_parser("reproduce", help="the paper's figures (fig5, fig6, fig7), or all: those and every "
                                           "shipped sweep, the results docs/results.md lists")
@@ -259,6 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     xp.set_defaults(func=_reproduce)
     sp = sub.add_parser("sweep", help="run a sweep file into a resumable results store")
     sp.add_argument("file")
+    sp.add_argument("--config", help="TOML file of base config defaults; the sweep file's [base] and --set "
+                                     "override it")
     sp.add_argument("--out", required=True)
     sp.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     sp.add_argument("--no-progress", action="store_true")
@@ -269,7 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a config key sets the base config (--set sim.impl=warp, --set gait.cycles=2); "
                          "a sweep-file key keeps its name (--set episodes_per_point=8, seed, chunk_size)")
     sp.set_defaults(func=_sweep)
-    pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes")
+    pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes "
+                                     "(the store's config: no --config)")
     pp.add_argument("dir")
     pp.add_argument("--trace", action="append", default=[], metavar="POINT:EPISODE",
                     help="re-simulate and trace this episode (repeatable)")
@@ -289,7 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--width", type=int, default=960)
     rp.add_argument("--height", type=int, default=720)
     rp.set_defaults(func=_render)
-    vp = sub.add_parser("replay", help="render one logged episode to an mp4 (or GIF), headless")
+    vp = sub.add_parser("replay", help="render one logged episode to an mp4 (or GIF), headless (the log's "
+                                       "config: no --config)")
     vp.add_argument("dir", help="a folder of `mjx-regrasp episode ... --set episode.log_qpos=true`")
     vp.add_argument("--episode", type=int, default=0)
     vp.add_argument("--out", required=True, help="FILE.mp4 (needs the [video] extra) or FILE.gif")
@@ -300,11 +331,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Every user error (a bad key, value, file, folder or size) exits 2 with one message and
+    nothing written; argparse's own usage errors exit 2 too."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ConfigError, ModelError) as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an --out that cannot be written, a file that cannot be read
+        print(f"error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
         return 2
 
 

@@ -19,10 +19,10 @@ import pandas as pd
 
 from mjx_regrasp.backends import runtime
 from mjx_regrasp.config import Config, ConfigError, config_from_dict, to_dict
-from mjx_regrasp.study import figures, stats, store
+from mjx_regrasp.study import figures, limits, stats, store
 from mjx_regrasp.study.sweep_spec import parse_sweep, point_config
 from mjx_regrasp.world import params as params_mod
-from mjx_regrasp.world import render
+from mjx_regrasp.world import randomize, render
 from mjx_regrasp.world.episode import metrics
 from mjx_regrasp.world.scene import resolve_impl
 
@@ -47,6 +47,7 @@ def run_batch(cfg: Config, batch: int | None = None, episodes=None, programs: di
     """
     cfg = resolve_impl(cfg)
     idx = np.arange(cfg.episode.batch if batch is None else batch) if episodes is None else np.asarray(episodes)
+    limits.check_batch(len(idx), cfg, with_log=True, what="episode.batch")
     prog = runtime.program([cfg], runtime.padded_size(len(idx)), True, programs)
     t0 = time.perf_counter()
     acc, log = runtime.execute(prog, idx, params_mod.broadcast(params_mod.from_config(cfg), len(idx)), [0] * len(idx))
@@ -160,29 +161,82 @@ def reproduce(name: str, cfg: Config, out: Path) -> dict:
     return doc
 
 
-def trace_sweep_episodes(store_dir: Path, picks: list[tuple[int, int]], out: Path | None = None) -> list[Path]:
-    """Re-run chosen (point, episode) pairs of a sweep store with logging (keys are
-    (seed, episode), so the same episode comes back) and draw Fig. 5/7-style traces."""
-    store_dir = Path(store_dir)
-    out = store_dir / "plots" if out is None else Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+def _store_spec(store_dir: Path):
     manifest = store.read_manifest(store_dir)
     spec_doc = dict(manifest["spec"])
     if not spec_doc["random"]["axes"]:
         spec_doc.pop("random")
-    spec = parse_sweep(spec_doc)
-    written = []
+    return manifest, parse_sweep(spec_doc)
+
+
+def check_store_episodes(store_dir: Path, picks: list[tuple[int, int]]) -> None:
+    """Every (point, episode) pick is one the store holds (a ConfigError before anything runs
+    or is drawn)."""
+    manifest, spec = _store_spec(Path(store_dir))
+    n_points = len(manifest["points"])
     for p, e in picks:
-        if not 0 <= p < len(manifest["points"]):
-            raise ValueError(f"--trace {p}:{e}: point must be in 0..{len(manifest['points']) - 1}")
-        cfg = point_config(spec, manifest["points"][p])
-        m, log, _ = run_batch(cfg, episodes=[e])
+        if not 0 <= p < n_points:
+            raise ConfigError(f"point {p}: the store {store_dir} has points 0..{n_points - 1}")
+        if not 0 <= e < spec.episodes_per_point:
+            raise ConfigError(f"episode {e}: the store {store_dir} has episodes 0..{spec.episodes_per_point - 1} "
+                              "a point")
+        why = manifest.get("no_grasp", {}).get(str(p)) or manifest.get("no_grasp_episodes", {}).get(f"{p}:{e}")
+        if why:
+            raise ConfigError(f"point {p}, episode {e}: no grasp exists for its object, so nothing ran ({why})")
+
+
+def store_episode(store_dir: Path, point: int, episode: int, overrides=(), programs: dict | None = None):
+    """One episode of a sweep store again, as the sweep ran it: the point's config (with
+    `overrides`, e.g. episode.log_qpos=true), the sweep's seed and the episode's index, its
+    drawn object (size, friction, mass). Returns (its config, metrics, log). On C MuJoCo
+    (its controller in fixed blocks) the values are the store's exactly."""
+    store_dir = Path(store_dir)
+    check_store_episodes(store_dir, [(point, episode)])
+    manifest, spec = _store_spec(store_dir)
+    cfg = point_config(spec, manifest["points"][point])
+    if overrides:
+        cfg = resolve_impl(config_from_dict(to_dict(cfg), overrides))
+    drawn = randomize.draw(spec.randomize, spec.seed, [episode]) if spec.randomize else None
+    j = randomize.scale_column(spec.randomize)
+    variant = cfg if j is None else randomize.scaled_config(cfg, drawn[0, j], f"point {point}, episode {episode}")
+    model_axes = randomize.model_axes(spec.randomize)
+    cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
+    prog = runtime.program([variant], runtime.padded_size(1), True, programs, randomized=model_axes)
+    p = params_mod.broadcast(params_mod.from_config(cfg), 1)
+    score, log = runtime.execute(prog, [episode], p, [0], randomized=None if not model_axes else drawn[:, cols])
+    return cfg, metrics(score, prog.cfg), {k: np.asarray(v) for k, v in log._asdict().items()}
+
+
+def rerun_store_episode(store_dir: Path, point: int, episode: int, out: Path, overrides=()) -> dict:
+    """`mjx-regrasp episode --from-store`: metrics.json (with `matches_store`: True, or the
+    metrics whose value differs from the store's row), traces, and with log_qpos the log."""
+    t0 = time.perf_counter()
+    cfg, m, log = store_episode(store_dir, point, episode, overrides)
+    row = pd.read_parquet(Path(store_dir) / "episodes.parquet")
+    row = row[(row["point"] == point) & (row["episode"] == episode)].iloc[0]
+    differ = [k for k, v in m.items() if k in row and not np.array_equal(np.asarray(v)[0], row[k], equal_nan=True)]
+    doc = metrics_document(cfg, m, time.perf_counter() - t0)
+    doc |= {"store": str(store_dir), "point": point, "episode": episode, "matches_store": differ or True}
+    store.write_json(out / "metrics.json", doc)
+    if cfg.episode.log_qpos:
+        render.save_log(out / render.LOG_FILE, log)
+    figures.fig5(log, cfg, out / "trace_fig5_style.png", m)
+    figures.fig7(log, cfg, out / "trace_fig7_style.png")
+    return doc
+
+
+def trace_sweep_episodes(store_dir: Path, picks: list[tuple[int, int]], out: Path | None = None) -> list[Path]:
+    """Re-run chosen (point, episode) pairs of a sweep store exactly (`store_episode`) and
+    draw Fig. 5/7-style traces."""
+    store_dir = Path(store_dir)
+    check_store_episodes(store_dir, picks)
+    out = store_dir / "plots" if out is None else Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written, programs = [], {}
+    for p, e in picks:
+        cfg, m, log = store_episode(store_dir, p, e, programs=programs)
         path5, path7 = out / f"trace_p{p}_e{e}_fig5.png", out / f"trace_p{p}_e{e}_fig7.png"
         figures.fig5(log, cfg, path5, m)
         figures.fig7(log, cfg, path7)
         written += [path5, path7]
     return written
-
-
-__all__ = ["run_batch", "metrics_document", "reproduce", "run_episodes", "trace_sweep_episodes", "with_overrides",
-           "REPRODUCE_DEFAULTS"]

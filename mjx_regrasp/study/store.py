@@ -1,19 +1,30 @@
-"""Results on disk: atomic writes (a reader never sees half a file), JSON documents, the
-run's provenance (package, git commit, versions, device) and the sweep store's manifest."""
+"""Results on disk: atomic writes (a reader never sees half a file), strict JSON documents,
+the run's provenance (package, git commit, versions, device), the sweep store's manifest,
+its lock and its chunks' digests, and the staging of a run's folder (published whole or not
+at all)."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import fcntl
+import hashlib
 import importlib.metadata
 import json
+import math
 import os
+import shutil
+import socket
 import subprocess
-from collections.abc import Callable
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import jax
 import mujoco
+import pyarrow.parquet as pq
 
 from mjx_regrasp import __version__
 from mjx_regrasp.config import ConfigError
@@ -69,19 +80,101 @@ def write_atomic(path: Path, write: Callable[[Path], Any]) -> None:
     tmp.replace(path)
 
 
+def finite(x):
+    """x with every non-finite float as None, numpy scalars and arrays as plain Python:
+    strict JSON (a NaN is no JSON token)."""
+    if isinstance(x, dict):
+        return {str(k): finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    if hasattr(x, "tolist"):  # numpy arrays and scalars
+        return finite(x.tolist())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def write_json(path: Path, doc: dict) -> None:
-    write_atomic(path, lambda p: p.write_text(json.dumps(doc, indent=1, default=str, allow_nan=True)))
+    write_atomic(path, lambda p: p.write_text(json.dumps(finite(doc), indent=1, default=str, allow_nan=False)))
 
 
 def read_manifest(out: Path) -> dict:
-    return json.loads((Path(out) / "manifest.json").read_text())
+    path = Path(out) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path} is unreadable ({e}): this store cannot be resumed; run the sweep into a new "
+                          "--out") from None
+
+
+LOCK_FILE = ".lock"
+STORE_FILES_IGNORED = (LOCK_FILE,)  # present in a new store that holds nothing yet
+
+
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """An exclusive lock on the store `out` while the block runs (flock: released by the
+    kernel when the process ends, SIGKILL included). A second writer is refused, naming the
+    holder."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; a sweep store is a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    f = open(out / LOCK_FILE, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise ConfigError(f"{out} is being written by {holder}; wait for it to finish, or choose another --out") \
+            from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"pid {os.getpid()} on {socket.gethostname()} since {now()} ({' '.join(sys.argv[:3])})\n")
+    f.flush()
+    try:
+        yield
+    finally:
+        f.truncate(0)
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def chunk_record(path: Path, rows: int, columns: list[str]) -> dict:
+    """What the manifest keeps of a written chunk, to verify it on resume."""
+    return {"rows": rows, "columns": list(columns), "sha256": file_digest(path)}
+
+
+def chunk_is_intact(path: Path, record: dict | None, rows: int) -> bool:
+    """The chunk file exists and is the one the manifest recorded: its checksum, its row
+    count (the plan's) and its columns. A chunk that is not is computed again."""
+    if record is None or not path.is_file() or record.get("rows") != rows:
+        return False
+    if file_digest(path) != record.get("sha256"):
+        return False
+    try:
+        meta = pq.read_metadata(path)
+    except Exception:  # noqa: BLE001 (any unreadable file is a bad chunk)
+        return False
+    return meta.num_rows == rows and list(meta.schema.names) == record.get("columns")
 
 
 def prepare_dir(out: Path, resume: bool, spec_doc: dict) -> dict:
     """Refuse to overwrite; on resume, check that the store belongs to the same sweep.
     Returns the existing manifest ({} for a new store)."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; a sweep store is a folder")
+    if out.exists() and any(p.name not in STORE_FILES_IGNORED for p in out.iterdir()):
         if not resume:
             raise ConfigError(f"{out} exists; pass --resume to continue it, or choose a new directory")
         if not (out / "manifest.json").is_file():
@@ -96,13 +189,29 @@ def prepare_dir(out: Path, resume: bool, spec_doc: dict) -> dict:
 def fresh_dir(path: str | Path) -> Path:
     """An output folder that does not exist yet or is empty."""
     out = Path(path)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; choose a new directory")
+    if out.exists() and any(out.iterdir()):
         raise ConfigError(f"--out {out} exists and is not empty; choose a new directory")
     return out
 
 
-def publish(tmp: Path, out: Path) -> None:
-    """Results appear in `out` only once complete (an interrupted run leaves `out.partial`)."""
-    if out.exists():
-        out.rmdir()  # empty: checked by fresh_dir
-    tmp.replace(out)
+@contextlib.contextmanager
+def staging(path: str | Path) -> Iterator[Path]:
+    """A folder of this run's own (unique, hidden, beside `path`) that becomes `path` when the
+    block completes; where the block fails, it is removed and nothing is published. Two runs
+    never share one, and a leftover of a killed run is never reused."""
+    out = fresh_dir(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    try:
+        os.rename(tmp, out)  # atomic; replaces an empty folder, refuses a filled one
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise ConfigError(f"--out {out}: another run published there meanwhile; this run's results were not "
+                          "written") from None

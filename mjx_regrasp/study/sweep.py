@@ -11,6 +11,7 @@ drawn value).
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -22,11 +23,12 @@ from tqdm import tqdm
 
 from mjx_regrasp.backends import runtime
 from mjx_regrasp.config import ConfigError
-from mjx_regrasp.study import stats, store
+from mjx_regrasp.study import limits, stats, store
 from mjx_regrasp.study.sweep_spec import (
     SweepSpec,
     distinct_variants,
     model_signature,
+    n_points,
     plan_chunks,
     point_config,
     points,
@@ -50,7 +52,11 @@ def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs, no_g
             backend, n_dev = jax.default_backend(), jax.local_device_count() * jax.process_count()
             chunk_size = resolve_chunk_size(spec, manifest, backend, n_dev)
             _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=skip_pairs)
-            done = [(out / "chunks" / c.name).is_file() for c in chunks]
+            # a chunk counts as done only if it is the file the manifest recorded (checksum,
+            # rows, columns): a truncated or foreign one is computed again
+            records = manifest.get("chunk_records", {})
+            done = [store.chunk_is_intact(out / "chunks" / c.name, records.get(c.name), len(c.episodes))
+                    for c in chunks]
         except ConfigError as e:
             error = e
     if multi:
@@ -131,6 +137,15 @@ def grasp_errors(cfgs: list) -> dict[int, str]:
 
 def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool = True,
               after_chunk=None, programs: dict | None = None) -> Path:
+    """Run (or resume) a sweep into `out`, holding the store's lock (process 0) throughout:
+    a second writer is refused, naming the holder. A plan too large for this machine is
+    refused before anything is written."""
+    limits.check_plan(n_points(spec) * spec.episodes_per_point)
+    with store.locked(out) if jax.process_index() == 0 else contextlib.nullcontext():
+        return _run_sweep(spec, Path(out), resume, progress, after_chunk, programs)
+
+
+def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_chunk, programs) -> Path:
     """Run (or resume) a sweep into `out`. `after_chunk(i)` is a test hook.
 
     `programs`: a dict the caller keeps between calls in one process (a notebook, a test
@@ -167,6 +182,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         if resume:
             manifest["resumed"].append(started)
         manifest["chunks_done"] = sorted(done)
+        manifest["chunk_records"] = {k: v for k, v in manifest.get("chunk_records", {}).items() if k in done}
         store.write_json(out / "manifest.json", manifest)
     axis_keys = list(pts[0].keys()) if pts else []
     if leader:
@@ -207,6 +223,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         if g not in group_progs:
             variants, rows = distinct_variants((variant_key(p, e), variant_cfg(p, e))
                                                for c in chunks if c.group == g for p, e in c.episodes)
+            limits.check_batch(padded, variants[0], with_log=False, what="chunk_size (episodes per call)")
             group_progs[g] = (runtime.program(variants, padded, False, programs, randomized=model_axes), rows)
         prog, rows = group_progs[g]
         pairs = list(chunk.episodes)
@@ -231,6 +248,8 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
         for k, v in m.items():
             df[k] = np.asarray(v)
         store.write_atomic(out / "chunks" / chunk.name, lambda p, df=df: df.to_parquet(p, index=False))
+        manifest["chunk_records"][chunk.name] = store.chunk_record(out / "chunks" / chunk.name, len(df),
+                                                                  list(df.columns))
         manifest["chunks_done"] = sorted(set(manifest["chunks_done"]) | {chunk.name})
         store.write_json(out / "manifest.json", manifest)
         bar.update(len(pairs))
@@ -238,7 +257,7 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
             after_chunk(n_chunk)
     bar.close()
     if leader:
-        finalize(out, axis_keys)
+        finalize(out, axis_keys, len(pts), spec.episodes_per_point)
         manifest["finished"] = store.now()
         store.write_json(out / "manifest.json", manifest)
     if n_proc > 1:
@@ -246,12 +265,20 @@ def run_sweep(spec: SweepSpec, out: Path, resume: bool = False, progress: bool =
     return out
 
 
-def finalize(out: Path, axis_keys: list[str]) -> None:
+def finalize(out: Path, axis_keys: list[str], n_points: int, episodes_per_point: int) -> None:
+    """The episodes table and the summaries, once every (point, episode) is there exactly
+    once: a store that holds any other set publishes no summary."""
     files = sorted((out / "chunks").glob("*.parquet"))
     episodes = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
     episodes = episodes.sort_values(["point", "episode"]).reset_index(drop=True)
-    if episodes.duplicated(["point", "episode"]).any():
-        raise RuntimeError(f"{out}: duplicated episodes in the chunk files")
+    have = list(zip(episodes["point"], episodes["episode"]))
+    want = {(p, e) for p in range(n_points) for e in range(episodes_per_point)}
+    if len(have) != len(want) or set(have) != want:
+        missing = sorted(want - set(have))
+        raise ConfigError(f"{out}: the chunk files hold {len(have)} episode rows ({len(set(have))} distinct), the "
+                          f"sweep has {len(want)}" + (f"; missing e.g. point {missing[0][0]}, episode "
+                                                      f"{missing[0][1]}" if missing else "")
+                          + "; no summary written (--resume computes what is missing)")
     store.write_atomic(out / "episodes.parquet", lambda p: episodes.to_parquet(p, index=False))
     # the object's size labels its point, unless it was drawn per episode: then it is summarised
     drawn_size = episodes.groupby("point")["object_extent_m"].nunique().max() > 1

@@ -172,6 +172,11 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         vals = ax.get("values")
         if not isinstance(vals, list) or not vals:
             raise ConfigError(f"grid[{i}] ({', '.join(keys)}): values must be a non-empty list")
+        seen = [json.dumps(v, sort_keys=True) for v in vals]
+        twice = sorted({v for v in seen if seen.count(v) > 1})
+        if twice:
+            raise ConfigError(f"grid[{i}] ({', '.join(keys)}): the value {twice[0]} appears twice (two identical "
+                              "points); list each value once")
         if "keys" in ax:
             bad = [v for v in vals if not isinstance(v, list) or len(v) != len(keys)]
             if bad:
@@ -221,8 +226,28 @@ def sweep_override(text: str) -> str:
     return f"base.{text.strip()}" if key.split(".")[0] in sections() else text
 
 
-def load_sweep(path: str | Path, overrides=()) -> SweepSpec:
-    return parse_sweep(merge_overrides(read_toml(path, "sweep file"), [sweep_override(o) for o in overrides]))
+def _deep_merge(under: dict, over: dict) -> dict:
+    out = dict(under)
+    for k, v in over.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_sweep(path: str | Path, overrides=(), base_config: str | Path | None = None) -> SweepSpec:
+    """A sweep file with its overrides; `base_config` (a config TOML file) gives the base
+    config's defaults, under the file's own [base]."""
+    data = read_toml(path, "sweep file")
+    if base_config is not None:
+        base = data.get("base", {})
+        if not isinstance(base, dict):
+            raise ConfigError("base: expected a table of config keys")
+        data = data | {"base": _deep_merge(read_toml(base_config), base)}
+    return parse_sweep(merge_overrides(data, [sweep_override(o) for o in overrides]))
+
+
+def n_points(spec: SweepSpec) -> int:
+    """len(points(spec)), without making them."""
+    return math.prod(len(a.values) for a in spec.grid) * max(spec.samples, 1)
 
 
 def points(spec: SweepSpec) -> list[dict[str, Any]]:

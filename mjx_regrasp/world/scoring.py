@@ -75,6 +75,7 @@ class Metric:
     init: Callable[[int], Any]
     update: Callable[[Any, Cycle], Any]
     report: Callable[[Any, Reporting, dict], dict[str, np.ndarray]]
+    held_only: bool = False  # an error of a held episode: NaN where the episode dropped or diverged
 
 
 def _where(pred, new, old):
@@ -132,10 +133,12 @@ METRICS: tuple[Metric, ...] = (
     Metric("diverged", FALSE, lambda a, c: c.diverged, _same("diverged")),
     Metric("rotation_achieved_rad", ZERO, lambda a, c: a + jnp.where(c.dropped, 0.0, c.truth.rotation_step),
            _same("rotation_achieved_rad")),
-    Metric("position_error_max_m", ZERO, _running_max(lambda c: c.truth.pos_err), _same("position_error_max_m")),
+    Metric("position_error_max_m", ZERO, _running_max(lambda c: c.truth.pos_err), _same("position_error_max_m"),
+           held_only=True),
     Metric("orientation_error_max_rad", ZERO, _running_max(lambda c: c.truth.ori_err),
-           _same("orientation_error_max_rad")),
-    Metric("force_error_rms_n", SUM0, _force_error, lambda acc, r, out: {"force_error_rms_n": _rms(acc)}),
+           _same("orientation_error_max_rad"), held_only=True),
+    Metric("force_error_rms_n", SUM0, _force_error, lambda acc, r, out: {"force_error_rms_n": _rms(acc)},
+           held_only=True),
     Metric("regrasps_completed", lambda v: jnp.asarray(0),
            lambda a, c: a + (c.end_regrip & ~c.dropped & c.truth.found[jnp.maximum(c.info.phase.active, 0)]
                              ).astype(jnp.int32), _same("regrasps_completed")),
@@ -145,13 +148,13 @@ METRICS: tuple[Metric, ...] = (
                          a[1] + (c.exploring & c.info.stability_branch).astype(jnp.int32)),
            lambda acc, r, out: {"stability_branch_fraction": acc[1] / np.maximum(acc[0], 1)}),
     Metric("estimate_pos_error_max_m", ZERO, _running_max(lambda c: c.truth.est_pos_err),
-           _same("estimate_pos_error_max_m")),
+           _same("estimate_pos_error_max_m"), held_only=True),
     Metric("estimate_pos_error_rms_m", SUM0, _mean_square(lambda c: c.truth.est_pos_err),
-           lambda acc, r, out: {"estimate_pos_error_rms_m": _rms(acc)}),
+           lambda acc, r, out: {"estimate_pos_error_rms_m": _rms(acc)}, held_only=True),
     Metric("estimate_rot_error_max_rad", ZERO, _running_max(lambda c: c.truth.est_rot_err),
-           _same("estimate_rot_error_max_rad")),
+           _same("estimate_rot_error_max_rad"), held_only=True),
     Metric("estimate_rot_error_rms_rad", SUM0, _mean_square(lambda c: c.truth.est_rot_err),
-           lambda acc, r, out: {"estimate_rot_error_rms_rad": _rms(acc)}),
+           lambda acc, r, out: {"estimate_rot_error_rms_rad": _rms(acc)}, held_only=True),
     Metric("explore", lambda v: (jnp.zeros(max(v, 1)), jnp.zeros(max(v, 1), jnp.int32)), _explore, _per_visit),
 )
 
@@ -195,9 +198,14 @@ def update(s: Score, c: Cycle, welded: jax.Array) -> Score:
 
 def report(score: Score, ep: EpisodeConfig, visits: int) -> dict[str, np.ndarray]:
     """Per-episode metrics as numpy arrays (leading axis: episodes), in METRICS order; the
-    per-visit ones as explore_phi_gain_i, explore_cycles_i."""
+    per-visit ones as explore_phi_gain_i, explore_cycles_i. The errors of a dropped or
+    diverged episode are NaN: nothing averages them in by mistake."""
     acc = jax.tree.map(np.asarray, score.acc)
     out: dict[str, np.ndarray] = {}
     for m in METRICS:
         out |= m.report(acc[m.name], Reporting(ep, visits), out)
+    held = ~out["dropped"] & ~out["diverged"]
+    for m in METRICS:
+        if m.held_only:
+            out[m.name] = np.where(held, out[m.name], np.nan)
     return out
