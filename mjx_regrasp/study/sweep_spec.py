@@ -159,6 +159,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     if "seed" in base.get("episode", {}):
         raise ConfigError("base.episode.seed: set the sweep's top-level `seed` instead (it seeds every episode)")
     grid = []
+    if not isinstance(data.get("grid", []), list):
+        raise ConfigError("grid: expected a list of axes ([[grid]] tables)")
     for i, ax in enumerate(data.get("grid", [])):
         if not isinstance(ax, dict) or set(ax) - {"key", "keys", "values"} or len({"key", "keys"} & set(ax)) != 1:
             raise ConfigError(f"grid[{i}]: expected {{key = ..., values = [...]}} or "
@@ -189,6 +191,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     if not isinstance(rnd, dict):
         raise ConfigError("random: expected a table")
     raxes = []
+    if not isinstance(rnd.get("axes", []), list):
+        raise ConfigError("random.axes: expected a list of axes ([[random.axes]] tables)")
     for i, ax in enumerate(rnd.get("axes", [])):
         if not isinstance(ax, dict) or set(ax) - {"key", "low", "high", "log"} or "key" not in ax:
             raise ConfigError(f"random.axes[{i}]: expected {{key, low, high, log}}")

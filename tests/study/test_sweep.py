@@ -1,6 +1,6 @@
-"""Running sweeps (sweep.py): the chunked store, resume after a crash or SIGKILL, results
-independent of chunk size and of the number of processes, shapes as sweep points, the sweep
-figures. The same sweep on each MJX backend is tests/test_sweep_backends.py."""
+"""Running sweeps (sweep.py): the chunked store, resume after a crash or SIGKILL, episodes
+bit-identical for any chunk size, process count or a lone re-run, shapes as sweep points, the
+sweep figures. The same sweep on each MJX backend is tests/test_sweep_backends.py."""
 
 import json
 import os
@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-from presets import TINY_BASE, assert_equivalent, tiny_spec
+from presets import TINY_BASE, tiny_spec
 
 from mjx_regrasp.config import ConfigError, merge_overrides
-from mjx_regrasp.study import sweep
+from mjx_regrasp.study import experiments, sweep
 from mjx_regrasp.study.figures import plot_sweep
 from mjx_regrasp.study.sweep_spec import parse_sweep
 
@@ -63,12 +63,20 @@ def test_resume_after_a_crash_between_chunks_gives_identical_results(tmp_path, s
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref)
 
 
-def test_results_do_not_depend_on_chunk_size(tmp_path, sweep_reference):
-    ref, _ = sweep_reference
-    out = tmp_path / "store"
-    sweep.run_sweep(tiny_spec(chunk_size=3), out, progress=False)
-    got = pd.read_parquet(out / "episodes.parquet")
-    assert_equivalent(got, ref)
+def test_episodes_are_bit_identical_for_any_chunk_size_and_alone(tmp_path, sweep_reference, programs):
+    """On the CPU default backend (C MuJoCo, the controller in fixed blocks) an episode's
+    values are a function of (config, seed, episode index) alone: chunks of 1, 3 and 8 (the
+    reference has 2) and a lone re-run of one episode (`episode --from-store`) give the same
+    bits."""
+    ref, ref_dir = sweep_reference
+    for chunk in (1, 3, 8):
+        out = tmp_path / f"c{chunk}"
+        sweep.run_sweep(tiny_spec(chunk_size=chunk), out, progress=False, programs=programs)
+        pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref, check_exact=True)
+    _, m, _ = experiments.store_episode(ref_dir, 1, 2, programs=programs)
+    row = ref[(ref["point"] == 1) & (ref["episode"] == 2)].iloc[0]
+    for k, v in m.items():
+        assert np.array_equal(np.asarray(v)[0], row[k], equal_nan=True), k
 
 
 def test_sigkill_then_resume(tmp_path, sweep_reference):
@@ -104,9 +112,8 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
     """The multi-host command line, as two local processes (jax.distributed over Gloo) with
     one shared --out: process 0 alone creates and writes the store, each process computes
     its half of every chunk (on C MuJoCo: the split and the gather do not depend on the
-    backend; the sharding over devices is the test above); the episodes equal a one-process
-    run within the float32 tolerances. Chunks of 4: each process's half is the reference's
-    chunk of 2, so both find the reference's compiled programs in the persistent cache."""
+    backend; the sharding over devices is the test above); the episodes are a one-process
+    run's, bit for bit (C MuJoCo: the controller in fixed blocks whatever each process's share)."""
     ref, _ = sweep_reference
     f = tmp_path / "s.toml"
     f.write_text(tomli_w.dumps(tiny_spec(chunk_size=4).as_dict() | {"random": {}}).replace("[random]\n", ""))
@@ -120,7 +127,7 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
     assert [p.returncode for p in procs] == [0, 0], logs[0][-1500:] + logs[1][-1500:]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["processes"] == 2 and len(manifest["chunks_done"]) == manifest["chunks_total"]
-    assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet"), ref, check_exact=True)
 
 
 def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_counted(tmp_path):

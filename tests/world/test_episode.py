@@ -34,6 +34,18 @@ def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
     assert 0.07 < resid[on].std() < 0.13
 
 
+def test_on_mjx_an_episode_does_not_depend_on_its_batch_mates_at_one_program_shape(cfg, mjx_batch, programs):
+    """What holds on MJX (the whole episode one vmapped program of the chunk's shape): within
+    a program of one shape an episode's values do not depend on its position or on the other
+    episodes (here the fixture's two episodes in the other order, bit for bit). Across shapes
+    (chunk sizes, device counts) they agree within float32's tolerances only
+    (tests/backends/test_sweep_backends.py)."""
+    m, _ = mjx_batch
+    swapped, _, _ = experiments.run_batch(cfg, episodes=[1, 0], programs=programs)
+    for k, v in m.items():
+        np.testing.assert_array_equal(swapped[k][::-1], v, err_msg=k)
+
+
 def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
     """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
     sequential loop reach the MJX episode's outcome."""
