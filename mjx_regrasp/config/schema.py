@@ -162,6 +162,9 @@ class EstimatorConfig(Section):
 
     _key = "estimator"
     enabled: bool = _field(True, doc="false: the controller uses the latest vision frame as it is")
+    vision_latency_cycles: int = _field(-1, -1, 50, doc="the vision delay the filter is built for, in control "
+                                        "cycles (the controller's own assumption; -1: the sensors' actual "
+                                        "noise.vision_latency_cycles, as a calibrated robot knows it)")
     odometry: str = _field("rolling", choices=("contacts", "tips", "rolling", "none"),
                            doc="prediction: rigid motion of the passive contact points (FK + tactile), of the "
                                "passive fingertip centres (FK), the object rolled without slip by the fingertips "

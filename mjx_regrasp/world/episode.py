@@ -89,11 +89,13 @@ class LogRow(NamedTuple):
 
 def controller_spec(cfg: Config) -> ControllerSpec:
     """What the controller is told of an experiment: its own sections, the control period,
-    the cycles whose decisions are logged, and the vision latency (a real robot knows its
-    vision pipeline's delay). Nothing of the object, the grasp or the world's noise."""
+    the cycles whose decisions are logged, and the vision latency it assumes
+    (`estimator.vision_latency_cycles`; by default the sensors' actual one, as a robot with a
+    calibrated vision pipeline knows it). Nothing of the object, the grasp or the world's noise."""
+    assumed = cfg.estimator.vision_latency_cycles
     return ControllerSpec(controller=cfg.controller, explore=cfg.explore, estimator=cfg.estimator, gait=cfg.gait,
                           control_dt_s=cfg.sim.control_dt_s, log_every=cfg.episode.log_every,
-                          vision_latency_cycles=cfg.noise.vision_latency_cycles)
+                          vision_latency_cycles=cfg.noise.vision_latency_cycles if assumed < 0 else assumed)
 
 
 def rotation_about_x(q0, q):

@@ -4,8 +4,10 @@ episode's errors are NaN, its flags and counts kept."""
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_regrasp.config import EpisodeConfig
+from mjx_regrasp.config import EpisodeConfig, load_config
+from mjx_regrasp.controller.spec import ControllerSpec
 from mjx_regrasp.world import scoring
+from mjx_regrasp.world.episode import controller_spec
 
 
 def test_every_metric_is_reported_once_and_errors_of_dropped_episodes_are_nan():
@@ -33,3 +35,14 @@ def test_every_metric_is_reported_once_and_errors_of_dropped_episodes_are_nan():
     np.testing.assert_array_equal(out["dropped"], [False, True, False])
     np.testing.assert_array_equal(out["stability_branch_fraction"], [0.5, 0.0, 1.0])
     np.testing.assert_array_equal(out["explore_cycles_1"], [9, 9, 9])
+
+
+def test_the_controller_is_told_its_spec_and_its_own_latency_assumption():
+    """controller_spec: the default config's spec is ControllerSpec() (which the controller's
+    own tests use); the vision latency the filter is built for is the sensors' unless the
+    controller is told to assume another."""
+    assert controller_spec(load_config()) == ControllerSpec()
+    late = load_config(overrides=["noise.vision_latency_cycles=3"])
+    assert controller_spec(late).vision_latency_cycles == 3
+    wrong = load_config(overrides=["noise.vision_latency_cycles=3", "estimator.vision_latency_cycles=0"])
+    assert controller_spec(wrong).vision_latency_cycles == 0
