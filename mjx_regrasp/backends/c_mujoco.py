@@ -75,7 +75,11 @@ def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, 
     return _strong(s), row, _strong(dec), z
 
 
-CONTROLLER_BLOCK = 8  # episodes per controller call: the one program shape, whatever the batch
+# episodes per controller call: the one program shape, whatever the batch (an episode's values
+# depend on neither its batch-mates nor the batch size). 64, the CPU sweeps' chunk: XLA's CPU
+# runtime costs about 2 ms a call whatever its size, so smaller blocks cost a sweep dearly
+# (measured, 64 episodes: 8 a block 14,256 physics steps/s, 16: 15,800, 32: 30,800, 64: 32,700)
+CONTROLLER_BLOCK = 64
 
 
 class BatchDriver:
@@ -112,7 +116,7 @@ class BatchDriver:
         The controller runs in blocks of `block` episodes (the last padded with copies of the
         last episode), one compiled program of that shape whatever the batch: an episode's
         values depend on its config, seed and index alone, not on the batch, chunk or process
-        it runs in, nor on the episodes beside it (tests/backends/test_c_mujoco.py)."""
+        it runs in, nor on the episodes beside it (tests/study/test_sweep.py)."""
         ep, sc0 = self.ep, self.scenes[0]
         episodes = np.asarray(episodes)
         n = len(episodes)

@@ -20,6 +20,7 @@ and `logged` - `closed_loop` what bringing the log back costs. Timings exclude c
 from __future__ import annotations
 
 import datetime
+import importlib.util
 import json
 import os
 import platform
@@ -169,9 +170,24 @@ def bench_sequential(cfg: Config, repeats: int = 1) -> dict:
     return _row("sequential", "mujoco", 1, cfg, ep, first, run)
 
 
+def cannot_run(mode: str, impl: str) -> str | None:
+    """Why `impl` cannot run `mode` here (None: it can)."""
+    if impl == "mujoco" and mode in ("ceiling", "controller"):
+        return "needs an MJX impl (jax or warp); C MuJoCo's open loop is mode mujoco_rollout"
+    if impl == "warp" and importlib.util.find_spec("warp") is None:
+        return "warp-lang is not installed"
+    return None
+
+
+def skipped_row(mode: str, impl: str, batch: int, why: str) -> dict:
+    return {"mode": mode, "impl": impl, "batch": batch, "skipped": why, "device": str(jax.devices()[0].device_kind),
+            "backend": jax.default_backend(), "commit": git_commit()}
+
+
 def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=print, on_rows=None) -> list[dict]:
     """Every (mode, impl, batch) row; `on_rows(rows)` after each one (the CLI rewrites the results
-    file then, so a run stopped by a time limit keeps what it measured)."""
+    file then, so a run stopped by a time limit keeps what it measured). A mode that an impl
+    cannot run gets a row that says why (`skipped`) instead of stopping the rest."""
     bad = sorted(set(modes) - set(MODES))
     if bad:
         raise ConfigError(f"bench: unknown mode {bad[0]!r}; choose from {list(MODES)}")
@@ -187,7 +203,8 @@ def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=pri
             for impl in impls:
                 c = config_from_dict(to_dict(cfg), [f"sim.impl={impl}"])
                 for b in batches:
-                    rows.append(bench_mjx(c, mode, b, repeats))
+                    why = cannot_run(mode, impl)
+                    rows.append(skipped_row(mode, impl, b, why) if why else bench_mjx(c, mode, b, repeats))
                     progress(format_row(rows[-1]))
                     if on_rows:
                         on_rows(rows)
@@ -199,6 +216,8 @@ def run_bench(cfg: Config, modes, impls, batches, repeats: int = 1, progress=pri
 
 
 def format_row(r: dict) -> str:
+    if "skipped" in r:
+        return f"{r['mode']:15s} {r['impl']:7s} {r['batch']:7d}  skipped: {r['skipped']}"
     return (f"{r['mode']:15s} {r['impl']:7s} {r['batch']:7d} {r['steps_per_s']:14,.0f} {r['episodes_per_s']:12.3f} "
             f"{r['compile_s']:9.1f} {r['peak_memory_bytes'] / 2**20:10.0f}")
 
@@ -208,7 +227,7 @@ def table(rows: list[dict]) -> str:
     head = (f"{'mode':15s} {'impl':7s} {'batch':>7s} {'steps/s':>14s} {'episodes/s':>12s} {'compile_s':>9s} "
             f"{'peak MiB':>10s}")
     lines = [head] + [format_row(r) for r in rows]
-    by = {(r["mode"], r["impl"], r["batch"]): r for r in rows}
+    by = {(r["mode"], r["impl"], r["batch"]): r for r in rows if "skipped" not in r}
     shares = []
     for (mode, impl, b), r in sorted(by.items()):
         ceil = by.get(("ceiling", impl, b))

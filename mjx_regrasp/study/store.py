@@ -119,6 +119,7 @@ def locked(out: Path) -> Iterator[None]:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; a sweep store is a folder")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     f = open(out / LOCK_FILE, "a+")
     try:
@@ -135,6 +136,11 @@ def locked(out: Path) -> Iterator[None]:
     f.flush()
     try:
         yield
+    except BaseException:
+        if created and [p.name for p in out.iterdir()] == [LOCK_FILE]:  # refused before anything was written
+            (out / LOCK_FILE).unlink()
+            out.rmdir()
+        raise
     finally:
         f.truncate(0)
         fcntl.flock(f, fcntl.LOCK_UN)

@@ -168,6 +168,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
         keys = ax.get("keys", [ax.get("key")])
         if "keys" in ax and (not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys)):
             raise ConfigError(f"grid[{i}]: keys must be a non-empty list of config keys")
+        if not isinstance(keys[0], str):
+            raise ConfigError(f"grid[{i}]: key must be a config key (section.field), got {keys[0]!r}")
         for k in keys:
             _check_key(k, f"grid[{i}]")
             _check_not_seed(k, f"grid[{i}]")
@@ -194,8 +196,8 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
     if not isinstance(rnd.get("axes", []), list):
         raise ConfigError("random.axes: expected a list of axes ([[random.axes]] tables)")
     for i, ax in enumerate(rnd.get("axes", [])):
-        if not isinstance(ax, dict) or set(ax) - {"key", "low", "high", "log"} or "key" not in ax:
-            raise ConfigError(f"random.axes[{i}]: expected {{key, low, high, log}}")
+        if not isinstance(ax, dict) or set(ax) - {"key", "low", "high", "log"} or not isinstance(ax.get("key"), str):
+            raise ConfigError(f"random.axes[{i}]: expected {{key = \"section.field\", low, high, log}}")
         _check_key(ax["key"], f"random.axes[{i}]")
         lo, hi = ax.get("low"), ax.get("high")
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (lo, hi)) or not lo < hi:

@@ -20,9 +20,9 @@ ROW_KEYS = {"mode", "impl", "batch", "steps_per_s", "episodes_per_s", "compile_s
 def rows(tmp_path_factory):
     """The command line: the closed loop on C MuJoCo (an MJX closed loop is the sweep's own
     program, runtime.py, compiled by the sweep tests), the MJX-JAX ceiling, C MuJoCo's
-    open loop."""
+    open loop; the ceiling on C MuJoCo, which it cannot run: a note, and the other rows kept."""
     found = []
-    for modes, impl in ((["closed_loop", "mujoco_rollout"], "mujoco"), (["ceiling"], "jax")):
+    for modes, impl in ((["ceiling", "closed_loop", "mujoco_rollout"], "mujoco"), (["ceiling"], "jax")):
         out = tmp_path_factory.mktemp("bench")
         args = ["bench", "--mode", *modes, "--impl", impl, "--batch", "2", "--out", str(out)]
         for o in TINY:
@@ -34,16 +34,19 @@ def rows(tmp_path_factory):
 
 
 def test_every_mode_writes_a_row_with_the_promised_fields(rows):
-    assert [(r["mode"], r["impl"]) for r in rows] == [("closed_loop", "mujoco"), ("mujoco_rollout", "mujoco"),
-                                                      ("ceiling", "jax")]
-    for r in rows:
+    assert [(r["mode"], r["impl"]) for r in rows] == [("ceiling", "mujoco"), ("closed_loop", "mujoco"),
+                                                      ("mujoco_rollout", "mujoco"), ("ceiling", "jax")]
+    skipped, measured = rows[0], rows[1:]
+    assert "needs an MJX impl" in skipped["skipped"] and "steps_per_s" not in skipped
+    for r in measured:
         assert ROW_KEYS <= set(r) and r["steps_per_s"] > 0 and r["batch"] == 2
         assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
+    assert "skipped: needs an MJX impl" in bench.table(rows)
 
 
 def test_modes_that_need_mjx_are_named_on_c_mujoco():
     with pytest.raises(ConfigError, match="mode 'ceiling' needs an MJX impl"):
-        bench.run_bench(load_config(overrides=TINY), ["ceiling"], ["mujoco"], [2])
+        bench.bench_mjx(load_config(overrides=TINY + ["sim.impl=mujoco"]), "ceiling", 2)
 
 
 def test_bad_requests_are_named():
