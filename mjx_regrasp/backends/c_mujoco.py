@@ -172,12 +172,14 @@ def block_rows(n: int, block: int) -> list[np.ndarray]:
     return [pad[i:i + block] for i in range(0, len(pad), block)]
 
 
-def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None):
+def run_episode(ep: Episode, index: int, params: Params, model: mujoco.MjModel | None = None,
+                block: int = CONTROLLER_BLOCK):
     """One episode: (final EpisodeState, log with n_logs rows), as backends.mjx.run_episode
     gives for MJX. `model`: a C MuJoCo model to step instead of the scene's (an edited copy,
-    e.g. other gravity)."""
+    e.g. other gravity). The default block gives the episode's values in any batch; block=1
+    computes the controller for this episode alone (faster, the values of that program)."""
     one = lambda tree: jax.tree.map(lambda a: a[0], tree)  # noqa: E731
-    driver = BatchDriver(ep, [ep.scene], nthread=1)
+    driver = BatchDriver(ep, [ep.scene], nthread=1, block=block)
     s, log = driver.run([index], jax.tree.map(lambda a: jnp.asarray(a)[None], params), [0], with_log=True,
                         models=None if model is None else [model])
     return one(s), None if log is None else one(log)

@@ -32,9 +32,9 @@ def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
     noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
     round with the object.)"""
-    cfg = load_config(overrides=["sim.impl=jax", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    cfg = load_config(overrides=["sim.impl=mujoco", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
     sc = scene_mod.make_scene(cfg)
-    final, _ = c_mujoco.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg))
+    final, _ = c_mujoco.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg), block=1)
     m = metrics(final, cfg)
     assert not bool(m["dropped"]) and not bool(m["diverged"])
     assert int(m["regrasps_completed"]) == 4 * MULTI_CYCLES

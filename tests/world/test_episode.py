@@ -50,7 +50,7 @@ def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
     """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
     sequential loop reach the MJX episode's outcome."""
     m_mjx, _ = mjx_batch
-    final, _ = c_mujoco.run_episode(Episode(scene, cfg), 0, params)
+    final, _ = c_mujoco.run_episode(Episode(scene, cfg), 0, params, block=1)
     m = metrics(final, cfg)
     assert not bool(m["dropped"]) and not bool(m["diverged"])
     assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
