@@ -78,7 +78,8 @@ def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, 
 # episodes per controller call: the one program shape, whatever the batch (an episode's values
 # depend on neither its batch-mates nor the batch size). 64, the CPU sweeps' chunk: XLA's CPU
 # runtime costs about 2 ms a call whatever its size, so smaller blocks cost a sweep dearly
-# (measured, 64 episodes: 8 a block 14,256 physics steps/s, 16: 15,800, 32: 30,800, 64: 32,700)
+# (`mjx-regrasp bench --mode closed_loop --impl mujoco --batch 64`, one finger visit, 2-core
+# CPU: blocks of 8 14,256 physics steps/s, of 64 36,760)
 CONTROLLER_BLOCK = 64
 
 

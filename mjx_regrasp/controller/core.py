@@ -111,6 +111,8 @@ class Controller:
         self.kin = kin
         self.schedule = gait.schedule(spec)
         self.log_every = spec.log_every
+        # without the estimator the carry holds the reference pose; with it the filter does
+        self.own_reference = not spec.estimator.enabled
 
     def logged_cycle(self, t: jax.Array) -> jax.Array:
         """The cycles whose ControlInfo the episode log keeps (the last of each block of
@@ -120,18 +122,18 @@ class Controller:
     def init(self, z0: jax.Array, obs: Observation, params: ControlParams) -> ControllerCarry:
         ex = exploration.init(self.spec.explore, params.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
         es = estimation.init(obs, params.estimator, self.spec.vision_latency_cycles)
-        own_ref = not self.spec.estimator.enabled
+        own = self.own_reference
         return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es,
-                               ref_pos_m=obs.object_pos_m if own_ref else None,
-                               ref_quat=obs.object_quat if own_ref else None,
+                               ref_pos_m=obs.object_pos_m if own else None,
+                               ref_quat=obs.object_quat if own else None,
                                phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init())
 
     def reference(self, c: ControllerCarry) -> tuple[jax.Array, jax.Array]:
         """The believed pose at release, the one place it is held: the filter's reference with
         the estimator, else the carry's."""
-        if self.spec.estimator.enabled:
-            return c.estimator.ref_pos_m, c.estimator.ref_quat
-        return c.ref_pos_m, c.ref_quat
+        if self.own_reference:
+            return c.ref_pos_m, c.ref_quat
+        return c.estimator.ref_pos_m, c.estimator.ref_quat
 
     def step(self, c: ControllerCarry, obs: Observation, t: jax.Array, key: jax.Array,
              params: ControlParams) -> tuple[ControllerCarry, jax.Array, ControlInfo]:
@@ -150,10 +152,10 @@ class Controller:
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return, p.explorer_eq1_weight)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
                                          self.limit_aware(ph))
-        own_ref = not self.spec.estimator.enabled
+        own = self.own_reference
         carry = ControllerCarry(local=local, explore=ex, estimator=es,
-                                ref_pos_m=pose.ref_pos_m if own_ref else None,
-                                ref_quat=pose.ref_quat if own_ref else None, phi_s_ref=phi_s_ref, release=release)
+                                ref_pos_m=pose.ref_pos_m if own else None,
+                                ref_quat=pose.ref_quat if own else None, phi_s_ref=phi_s_ref, release=release)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=pose.ref_pos_m, target_quat=pose.target_quat,
                            phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=sigma_min, phi=q.phi,

@@ -112,7 +112,6 @@ def _episode(args) -> int:
     if args.point is not None or args.episode is not None:
         raise ConfigError("episode: --point and --episode go with --from-store DIR")
     cfg = resolve_impl(load_config(args.config, args.set))
-    fresh_dir(args.out)
     enable_compilation_cache()
     with staging(args.out) as tmp:
         doc = experiments.run_episodes(cfg, tmp)
@@ -129,7 +128,6 @@ def _episode_from_store(args) -> int:
         raise ConfigError("episode --from-store DIR needs --point P and --episode N")
     if args.config is not None:
         raise ConfigError("episode --from-store: the store's config is used; --config is not taken")
-    fresh_dir(args.out)
     enable_compilation_cache()
     with staging(args.out) as tmp:
         doc = experiments.rerun_store_episode(Path(args.from_store), args.point, args.episode, tmp, args.set)
@@ -146,7 +144,6 @@ def _reproduce_figure(figure: str, config: str | None, overrides: list[str], out
     for sec, vals in experiments.REPRODUCE_DEFAULTS[figure].items():
         merged.setdefault(sec, {}).update(vals)
     cfg = resolve_impl(config_from_dict(merged, overrides))
-    fresh_dir(out)
     enable_compilation_cache()
     with staging(out) as tmp:
         doc = experiments.reproduce(figure, cfg, tmp)
