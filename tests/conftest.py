@@ -35,8 +35,9 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def cfg():
-    """The default config on MJX-JAX (the default sim.impl, auto, is C MuJoCo on a CPU)."""
-    return load_config(overrides=["sim.impl=jax"])
+    """The default config on MJX-JAX (the default sim.impl, auto, is C MuJoCo on a CPU) with the
+    paper's gait (R, M, F, T, no RETURN): the whole-episode tests hold it to the paper's bounds."""
+    return load_config(overrides=["sim.impl=jax", "gait.preset=paper"])
 
 
 @pytest.fixture(scope="session")

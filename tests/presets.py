@@ -9,13 +9,15 @@ from mjx_regrasp.study.sweep_spec import parse_sweep
 # the default sim.impl is "auto" (C MuJoCo on a CPU): tests of MJX pin its backend
 MJX_JAX = "sim.impl=jax"
 
-# one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`)
-TINY = [MJX_JAX, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
+# one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`), on
+# the paper's gait (R first, no RETURN): the machinery's tests; the default gait has its own
+PAPER_GAIT = "gait.preset=paper"
+TINY = [MJX_JAX, PAPER_GAIT, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
         "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
 TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
 
 # a notebook-sized episode: one visit with a longer move and exploration (150 cycles)
-SHORT = [MJX_JAX, "episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
+SHORT = [MJX_JAX, PAPER_GAIT, "episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
          "gait.relax_cycles=20", "gait.move_cycles=30", "explore.max_cycles=40", "gait.regrip_cycles=20"]
 
 # the paper's bounds and what a held, rotated episode must show (tests of whole episodes)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -25,23 +24,11 @@ import numpy as np
 from mjx_regrasp.backends import c_mujoco, mjx
 from mjx_regrasp.backends.base import Backend  # noqa: F401 (what program() returns)
 from mjx_regrasp.backends.xla import padded_size  # noqa: F401 (the batch shape callers plan with)
-from mjx_regrasp.config import Config, is_traced, to_dict
+from mjx_regrasp.config import Config, static_values
 from mjx_regrasp.world.params import Params
 from mjx_regrasp.world.scene import resolve_impl
 
 BUILDERS = {"jax": mjx.build_stacked, "warp": mjx.build_single, "mujoco": c_mujoco.build}
-
-
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        out.update(_flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
-
-
-def static_values(cfg: Config) -> dict[str, Any]:
-    """Every config value compiled into the episode program (all but the traced ones)."""
-    return {k: v for k, v in _flatten(to_dict(cfg)).items() if not is_traced(k)}
 
 
 def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: int | None = None,

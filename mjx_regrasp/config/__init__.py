@@ -14,6 +14,7 @@ from mjx_regrasp.config.io import (
     merge_overrides,
     parse_override,
     read_toml,
+    static_values,
     to_dict,
 )
 from mjx_regrasp.config.schema import (
@@ -32,6 +33,7 @@ from mjx_regrasp.config.schema import (
     is_traced,
     sections,
     traced_fields,
+    traced_in,
     traced_keys,
 )
 from mjx_regrasp.config.validation import ConfigError
@@ -40,5 +42,5 @@ __all__ = [
     "FINGERS", "Config", "ConfigError", "ControllerConfig", "EpisodeConfig", "EstimatorConfig", "ExplorationConfig",
     "GaitConfig", "GraspConfig", "HoldConfig", "NoiseConfig", "ObjectConfig", "SimConfig", "config_from_dict",
     "is_traced", "leaves_impl_auto", "load_config", "merge_overrides", "parse_override", "read_toml", "sections",
-    "to_dict", "traced_fields", "traced_keys",
+    "static_values", "to_dict", "traced_fields", "traced_in", "traced_keys",
 ]

@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from mjx_regrasp.config.schema import Config
+from mjx_regrasp.config.schema import Config, traced_in
 from mjx_regrasp.config.validation import ConfigError
 
 
@@ -34,6 +34,9 @@ def _build(cls, data: Mapping[str, Any], prefix: str):
     if unknown:
         where = f"{prefix}." if prefix else ""
         raise ConfigError(f"unknown key {where}{unknown[0]}; allowed: {sorted(names)}")
+    presets = getattr(cls, "_presets", None)
+    if presets is not None and data.get("preset", next(iter(presets))) in presets:
+        data = {**presets[data.get("preset", next(iter(presets)))], **data}  # the preset under the given keys
     kwargs = {}
     for name, value in data.items():
         ftype = hints[name]
@@ -112,3 +115,16 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -
     """Defaults, then the TOML file (if any), then the dotted overrides."""
     data = {} if path is None else read_toml(path)
     return config_from_dict(data, overrides)
+
+
+def flat_dict(cfg: Config) -> dict[str, Any]:
+    """Every value of a config by its dotted key."""
+    out = {}
+    for section, fields in to_dict(cfg).items():
+        out.update({f"{section}.{k}": v for k, v in fields.items()})
+    return out
+
+
+def static_values(cfg: Config) -> dict[str, Any]:
+    """Every config value compiled into the episode program (all but the traced ones)."""
+    return {k: v for k, v in flat_dict(cfg).items() if not traced_in(cfg, k)}

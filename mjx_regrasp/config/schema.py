@@ -259,12 +259,26 @@ class ExplorationConfig(Section):
     filter: str = _field("paper", choices=("paper", "momentum", "adam"), doc="optax chain: a new compile")
 
 
+# named defaults of the gait (config.io applies a preset under the keys a file or --set gives):
+# "regrasp", the default: the thumb's visit first, then the fore, ring and middle fingers, each
+# relaxed finger returned to its release direction after MOVE (RETURN: no finger is carried
+# step after step onto its joint limits; docs/results.md); "paper": the paper's gait, R, M, F, T
+# without RETURN (reproduce fig5-7 and sweeps/paper.toml use it)
+GAIT_PRESETS = {
+    "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True},
+    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False},
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class GaitConfig(Section):
-    """Finger gait S_none -> S_R -> S_none -> S_M -> S_none -> S_F -> S_none -> S_T -> ..."""
+    """Finger gait S_none -> S_X -> S_none -> S_Y -> ... over the fingers of `order`."""
 
     _key = "gait"
-    order: tuple[str, ...] = _field(("rf", "mf", "ff", "th"), choices=FINGERS)
+    _presets = GAIT_PRESETS
+    preset: str = _field("regrasp", choices=tuple(GAIT_PRESETS),
+                         doc="named defaults of order and reposition (GAIT_PRESETS); keys set beside it win")
+    order: tuple[str, ...] = _field(tuple(GAIT_PRESETS["regrasp"]["order"]), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
     max_visits: int = _field(0, 0, 100_000, doc="stop after this many finger visits (0: all K cycles)")
     fixed_cycles: int = _field(30, 1, 100_000, doc="grasp with the object welded")
@@ -276,14 +290,23 @@ class GaitConfig(Section):
                                          "cycles: a larger step turns at the same mean speed (0: move_cycles "
                                          "whatever the step)")
     regrip_cycles: int = _field(50, 1, 100_000)
-    rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, doc="per visit, about the object's x axis")
-    reposition: bool = _field(False, doc="beyond the paper: after MOVE the relaxed finger lifts off and "
-                              "returns to its contact direction at release (RETURN)")
+    rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, traced=True,
+                                      doc="per visit, about the object's x axis (traced: steps of either sign "
+                                          "share a program, unless move_speed_rad_s sets MOVE's length from it)")
+    reposition: bool = _field(GAIT_PRESETS["regrasp"]["reposition"],
+                              doc="beyond the paper: after MOVE the relaxed finger lifts off and "
+                                  "returns to its contact direction at release (RETURN)")
     return_cycles: int = _field(80, 1, 100_000, doc="RETURN phase length (with reposition)")
     return_lead_steps: float = _field(1.0, -10.0, 10.0, doc="RETURN aims this many rotation steps against "
                                       "the turn from the release direction")
     reposition_clearance_m: float = _field(0.003, 0.0, 0.05, doc="lift-off height of the returning fingertip")
     reposition_speed_m_s: float = _field(0.04, 1e-4, 1.0, doc="speed limit of the returning fingertip")
+
+    @classmethod
+    def of_preset(cls, preset: str, **fields) -> GaitConfig:
+        """The preset's gait with `fields` over it (what a file with gait.preset gives)."""
+        named = {k: tuple(v) if isinstance(v, list) else v for k, v in GAIT_PRESETS[preset].items()}
+        return cls(**{"preset": preset, **named, **fields})
 
     def validate(self):
         if not self.order:
@@ -343,4 +366,12 @@ def is_traced(key: str) -> bool:
 
 def traced_keys() -> tuple[str, ...]:
     return tuple(f"{s}.{f.name}" for s, cls in sections().items() for f in traced_fields(cls))
+
+
+def traced_in(cfg: Config, key: str) -> bool:
+    """Whether `key` enters this config's program as an input: a traced field, but the
+    rotation step where gait.move_speed_rad_s derives MOVE's length (a static count) from it."""
+    if key == "gait.rotation_step_rad" and cfg.gait.move_speed_rad_s > 0:
+        return False
+    return is_traced(key)
 

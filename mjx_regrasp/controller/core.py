@@ -28,7 +28,7 @@ from mjx_regrasp.controller import estimation, exploration, gait, grasp_quality,
 from mjx_regrasp.controller import kinematics as K
 from mjx_regrasp.controller.force_planner import ForcePlan, friction_plan, plan
 from mjx_regrasp.controller.observation import Observation
-from mjx_regrasp.controller.params import ControlParams, ExploreParams
+from mjx_regrasp.controller.params import ControlParams, ExploreParams, GaitParams
 from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul, unit
 from mjx_regrasp.controller.spec import ControllerSpec
 
@@ -140,7 +140,7 @@ class Controller:
         """One control cycle, block by block as the paper's diagram (each block gates itself
         on the phase); returns (carry, servo targets (14,), what it decided and believed)."""
         p = params.controller
-        ph = gait.at(self.schedule, t)
+        ph = gait.at(self.schedule, t, params.gait.rotation_step_rad)
         hand = K.hand_state(self.kin, obs.joint_pos_rad)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs, hand)
         es, obj_pos, obj_quat = self.estimate_object(c.estimator, obs, ph, hand, est, params)
@@ -148,7 +148,8 @@ class Controller:
         pose = self.pose_targets(self.reference(c._replace(estimator=es)), obj_pos, obj_quat, ph, est)
         q, sigma_min, phi_s_ref = self.quality(c.phi_s_ref, hand, est, ph, t, params)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
-        release, returning, dx_return = self.reposition(c.release, ph, local.z, hand, obs, obj_pos, obj_quat)
+        release, returning, dx_return = self.reposition(c.release, ph, local.z, hand, obs, obj_pos, obj_quat,
+                                                         params.gait)
         dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return, p.explorer_eq1_weight)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
                                          self.limit_aware(ph))
@@ -264,7 +265,7 @@ class Controller:
                             q.stability_branch.astype(jnp.int32))
 
     def reposition(self, release: reposition.ReleaseMemory, ph: gait.GaitPhase, z: jax.Array, hand: K.HandState,
-                   obs: Observation, obj_pos: jax.Array, obj_quat: jax.Array):
+                   obs: Observation, obj_pos: jax.Array, obj_quat: jax.Array, p: GaitParams):
         """RETURN (gait.reposition only): remember each fingertip's direction at release; in
         RETURN the active finger's path back to it, from its commanded (not measured) tip.
         Returns (memory, which finger returns (4,), its Cartesian step (4, 3))."""
@@ -275,8 +276,8 @@ class Controller:
 
         def return_path(z, pos, quat, mem, touching, centres):
             commanded = K.tip_centres(self.kin, K.joints_from_ctrl(self.kin, z))
-            return reposition.step(self.spec.gait, self.schedule, self.spec.control_dt_s, ph, commanded,
-                                   pos, quat, mem, touching, centres)
+            return reposition.step(self.spec.gait, self.schedule, self.spec.control_dt_s, p.rotation_step_rad, ph,
+                                   commanded, pos, quat, mem, touching, centres)
 
         dx = _when(ph.phase == gait.RETURN, return_path, z, obj_pos, obj_quat, release, obs.in_contact, hand.centres)
         return release, returning, dx

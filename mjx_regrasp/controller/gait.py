@@ -53,7 +53,6 @@ class Schedule(NamedTuple):
     regrip: int
     visits: int
     order: tuple[int, ...]
-    step_rad: float
 
     @property
     def visit_len(self) -> int:
@@ -80,7 +79,7 @@ def schedule(spec: ControllerSpec) -> Schedule:
         ret=g.return_cycles if g.reposition else 0, move=move_cycles(spec),
         explore=spec.explore.max_cycles, regrip=g.regrip_cycles,
         visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
-        order=tuple(FINGERS.index(f) for f in g.order), step_rad=g.rotation_step_rad,
+        order=tuple(FINGERS.index(f) for f in g.order),
     )
 
 
@@ -90,7 +89,8 @@ def smooth(x):
     return x * x * (3.0 - 2.0 * x)
 
 
-def at(s: Schedule, t: jax.Array) -> GaitPhase:
+def at(s: Schedule, t: jax.Array, step_rad) -> GaitPhase:
+    """The phase at cycle t; `step_rad` (traced) is the rotation per visit."""
     t = jnp.asarray(t)
     order = jnp.asarray(s.order)
     start = s.fixed + s.settle
@@ -117,7 +117,7 @@ def at(s: Schedule, t: jax.Array) -> GaitPhase:
     ramp = jnp.where((phase == MOVE) & in_gait, smooth((tau + 1) / s.move), 0.0)
     past_end = u >= s.visits * s.visit_len
     done_steps = jnp.where(past_end, s.visits, done_steps)
-    rotation = s.step_rad * (done_steps + ramp)
+    rotation = step_rad * (done_steps + ramp)
     return GaitPhase(phase=phase, visit=visit, active=active, next_active=next_active, tau=tau,
                      blend=blend, rotation_rad=rotation)
 

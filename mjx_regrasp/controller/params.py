@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_regrasp.config.schema import ControllerConfig, EstimatorConfig, ExplorationConfig, traced_fields
+from mjx_regrasp.config.schema import ControllerConfig, EstimatorConfig, ExplorationConfig, GaitConfig, traced_fields
 
 
 def section_type(name: str, section_cls: type) -> type:
@@ -38,6 +38,7 @@ def section_values(section, params_type: type) -> NamedTuple:
 ControllerParams = section_type("ControllerParams", ControllerConfig)
 ExploreParams = section_type("ExploreParams", ExplorationConfig)
 EstimatorParams = section_type("EstimatorParams", EstimatorConfig)
+GaitParams = section_type("GaitParams", GaitConfig)
 
 
 class ControlParams(NamedTuple):
@@ -46,9 +47,11 @@ class ControlParams(NamedTuple):
     controller: ControllerParams
     explore: ExploreParams
     estimator: EstimatorParams
+    gait: GaitParams
 
 
 def params_of(section) -> NamedTuple:
     """One of the controller's config sections as its params (traced values as arrays)."""
-    types = {ControllerConfig: ControllerParams, ExplorationConfig: ExploreParams, EstimatorConfig: EstimatorParams}
+    types = {ControllerConfig: ControllerParams, ExplorationConfig: ExploreParams, EstimatorConfig: EstimatorParams,
+             GaitConfig: GaitParams}
     return section_values(section, types[type(section)])

@@ -66,7 +66,7 @@ def remember(mem: ReleaseMemory, fixed: jax.Array, centres: jax.Array, obj_pos: 
                          distance_m=jnp.where(fixed, jnp.linalg.norm(rel, axis=-1), mem.distance_m))
 
 
-def step(g: GaitConfig, sched: gait.Schedule, control_dt_s: float, ph: gait.GaitPhase, centres: jax.Array,
+def step(g: GaitConfig, sched: gait.Schedule, control_dt_s: float, step_rad, ph: gait.GaitPhase, centres: jax.Array,
          obj_pos: jax.Array, obj_quat: jax.Array, mem: ReleaseMemory, touching: jax.Array,
          measured: jax.Array) -> jax.Array:
     """This cycle's Cartesian step (4, 3), m, for every finger as if it were returning
@@ -74,7 +74,7 @@ def step(g: GaitConfig, sched: gait.Schedule, control_dt_s: float, ph: gait.Gait
     `touching`: the tactile contact flags); the caller applies it to the active finger."""
     s = (ph.tau + 1.0) / sched.ret
     axis = quat_to_mat(obj_quat)[:, 0]
-    lead = quat_to_mat(quat_from_rotvec(-g.return_lead_steps * sched.step_rad * axis))
+    lead = quat_to_mat(quat_from_rotvec(-g.return_lead_steps * step_rad * axis))
     rel = centres - obj_pos
     radius = jnp.linalg.norm(rel, axis=-1)
     lifting = s < RETURN_LIFT_FRACTION

@@ -29,7 +29,7 @@ from mjx_regrasp.config import (
     read_toml,
     to_dict,
 )
-from mjx_regrasp.study import bench, experiments, figures, limits
+from mjx_regrasp.study import bench, benchmark, experiments, figures, limits
 from mjx_regrasp.study.store import fresh_dir, staging, write_json
 from mjx_regrasp.study.sweep import run_sweep
 from mjx_regrasp.study.sweep_spec import load_sweep
@@ -140,7 +140,8 @@ def _episode_from_store(args) -> int:
 
 
 def _reproduce_figure(figure: str, config: str | None, overrides: list[str], out: Path) -> None:
-    merged = {} if config is None else to_dict(load_config(config))
+    merged = {} if config is None else read_toml(config)  # the file's own keys: a gait preset stays under them
+    load_config(config)  # the file validated on its own first (its error names it)
     for sec, vals in experiments.REPRODUCE_DEFAULTS[figure].items():
         merged.setdefault(sec, {}).update(vals)
     cfg = resolve_impl(config_from_dict(merged, overrides))
@@ -181,6 +182,8 @@ def _reproduce(args) -> int:
         args_sweep = argparse.Namespace(file=str(sweep_file), out=str(out), set=args.set, resume=out.exists(),
                                         no_progress=args.no_progress, coordinator=None, config=args.config)
         _sweep(args_sweep)
+        if name == "benchmark":
+            print(benchmark.format_table(pd.read_csv(out / "strata.csv")))
     return 0
 
 
@@ -200,8 +203,28 @@ def _sweep(args) -> int:
     extra = ["position_error_max_m_mean", "orientation_error_max_rad_mean", "rotation_achieved_rad_mean"]
     print(summary[cols[:1] + axis + cols[1:] + [c for c in extra if c in summary]].to_string(index=False))
     figs = figures.plot_sweep(out)
+    if spec.name == "benchmark":  # the benchmark file, or one made from it: its per-stratum report
+        benchmark.report(out)
+        figs.append(out / "strata.png")
     print(f"wrote {out}/episodes.parquet, summary.parquet, summary.csv, manifest.json")
     print(f"figures: {', '.join(str(f) for f in figs)}")
+    return 0
+
+
+def _benchmark(args) -> int:
+    spec = load_sweep(args.file, args.set, base_config=args.config)
+    out = Path(args.out)
+    enable_compilation_cache()
+    run_sweep(spec, out, resume=args.resume, progress=not args.no_progress)
+    doc = benchmark.report(out)
+    table = pd.read_csv(out / "strata.csv")
+    print(benchmark.format_table(table))
+    one = pd.read_csv(out / "strata_one_cycle.csv").iloc[0]
+    print(f"one gait cycle: {int(one['n_grasped'])} episodes with a grasp, within both bounds "
+          f"{one['within_bounds']:.3f} [{one['within_bounds_ci_low']:.3f}, {one['within_bounds_ci_high']:.3f}]")
+    w = doc["worst_stratum"]
+    print(f"worst stratum: {w['stratum']} {w['band']}: held {w['held']:.3f} of {w['n_grasped']}")
+    print(f"wrote {out}/strata.csv, strata_one_cycle.csv, strata.png, benchmark.json")
     return 0
 
 
@@ -295,6 +318,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a config key sets the base config (--set sim.impl=warp, --set gait.cycles=2); "
                          "a sweep-file key keeps its name (--set episodes_per_point=8, seed, chunk_size)")
     sp.set_defaults(func=_sweep)
+    bk = sub.add_parser("benchmark", help="the shipped benchmark: episodes drawn from one distribution of objects, "
+                                          "tasks and sensing; held / within-bounds / no-grasp by stratum")
+    bk.add_argument("--file", default=str(benchmark.BENCHMARK_FILE), help="the benchmark's sweep file")
+    bk.add_argument("--config", help="TOML file of base config defaults (the controller to benchmark)")
+    bk.add_argument("--out", required=True)
+    bk.add_argument("--resume", action="store_true", help="continue an interrupted benchmark in --out")
+    bk.add_argument("--no-progress", action="store_true")
+    bk.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="as for sweep: --set seed=0 (the tuning seed), --set episodes_per_point=64, "
+                         "--set controller.grip_force_n=2.5")
+    bk.set_defaults(func=_benchmark)
     pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes "
                                      "(the store's config: no --config)")
     pp.add_argument("dir")

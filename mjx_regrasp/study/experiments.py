@@ -91,11 +91,13 @@ def metrics_document(cfg: Config, m: dict, wall_s: float, extra_episode: dict | 
 # ----------------------------------------------------------------- commands
 
 REPRODUCE_DEFAULTS = {
-    "fig5": {"episode": {"batch": 64, "log_every": 1}},
+    # the paper's figures on the paper's gait (R, M, F, T without RETURN: config.schema.GAIT_PRESETS)
+    "fig5": {"episode": {"batch": 64, "log_every": 1}, "gait": {"preset": "paper"}},
     # fig6 studies the exploration alone (the paper's Fig. 6): a faster slide (eta 2e-4) shows
     # the trend within N_max; over whole gait cycles that eta costs bounds (docs/results.md)
-    "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"max_visits": 1}, "explore": {"eta": 2e-4}},
-    "fig7": {"episode": {"batch": 8, "log_every": 2}},
+    "fig6": {"episode": {"batch": 16, "log_every": 1}, "gait": {"preset": "paper", "max_visits": 1},
+             "explore": {"eta": 2e-4}},
+    "fig7": {"episode": {"batch": 8, "log_every": 2}, "gait": {"preset": "paper"}},
 }
 
 
@@ -188,7 +190,7 @@ def check_store_episodes(store_dir: Path, picks: list[tuple[int, int]]) -> None:
 def store_episode(store_dir: Path, point: int, episode: int, overrides=(), programs: dict | None = None):
     """One episode of a sweep store again, as the sweep ran it: the point's config (with
     `overrides`, e.g. episode.log_qpos=true), the sweep's seed and the episode's index, its
-    drawn object (size, friction, mass). Returns (its config, metrics, log). On C MuJoCo
+    drawn values (object, task, sensing). Returns (its config, metrics, log). On C MuJoCo
     (its controller in fixed blocks) the values are the store's exactly."""
     store_dir = Path(store_dir)
     check_store_episodes(store_dir, [(point, episode)])
@@ -196,14 +198,15 @@ def store_episode(store_dir: Path, point: int, episode: int, overrides=(), progr
     cfg = point_config(spec, manifest["points"][point])
     if overrides:
         cfg = resolve_impl(config_from_dict(to_dict(cfg), overrides))
-    drawn = randomize.draw(spec.randomize, spec.seed, [episode]) if spec.randomize else None
-    j = randomize.scale_column(spec.randomize)
-    variant = cfg if j is None else randomize.scaled_config(cfg, drawn[0, j], f"point {point}, episode {episode}")
+    drawn = randomize.draw(spec.randomize, spec.seed, [episode])
+    if randomize.config_axes(spec.randomize):  # the episode's own config (drawn object, task, sensing)
+        cfg = randomize.episode_config(cfg, spec.randomize, drawn[0], f"point {point}, episode {episode}")
     model_axes = randomize.model_axes(spec.randomize)
     cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
-    prog = runtime.program([variant], runtime.padded_size(1), True, programs, randomized=model_axes)
+    prog = runtime.program([cfg], runtime.padded_size(1), True, programs, randomized=model_axes)
     p = params_mod.broadcast(params_mod.from_config(cfg), 1)
-    score, log = runtime.execute(prog, [episode], p, [0], randomized=None if not model_axes else drawn[:, cols])
+    score, log = runtime.execute(prog, [episode], p, [0],
+                                 randomized=None if not model_axes else randomize.numeric(drawn, cols))
     return cfg, metrics(score, prog.cfg), {k: np.asarray(v) for k, v in log._asdict().items()}
 
 

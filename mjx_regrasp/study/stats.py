@@ -72,13 +72,19 @@ def metric_columns(episodes: pd.DataFrame, exclude=()) -> list[str]:
 def summarize_randomized(episodes: pd.DataFrame, drawn: list[str], carry=(),
                          bins: int = RANDOMIZED_BINS) -> pd.DataFrame:
     """Per point and per drawn value (domain randomisation), the summary in `bins` quantile
-    bins of that value: columns randomized (the key), bin, bin_low, bin_high, then as summarize."""
+    bins of that value (a choice, or a number with at most `bins` values: one bin a value):
+    columns randomized (the key), bin, bin_low, bin_high, then as summarize."""
     parts = []
     for col in drawn:
         df = episodes.copy()
-        cut = pd.qcut(df[col], q=min(bins, df[col].nunique()), duplicates="drop")
-        df["bin"] = cut.cat.codes
-        edges = {i: (iv.left, iv.right) for i, iv in enumerate(cut.cat.categories)}
+        if not pd.api.types.is_numeric_dtype(df[col]) or df[col].nunique() <= bins:
+            values = sorted(df[col].unique())
+            df["bin"] = [values.index(v) for v in df[col]]
+            edges = {i: (v, v) for i, v in enumerate(values)}
+        else:
+            cut = pd.qcut(df[col], q=bins, duplicates="drop")
+            df["bin"] = cut.cat.codes
+            edges = {i: (iv.left, iv.right) for i, iv in enumerate(cut.cat.categories)}
         s = summarize(df, by=["point", "bin"], carry=list(carry))
         s.insert(0, "randomized", col.removeprefix(RANDOMIZED_PREFIX))
         s.insert(3, "bin_low", [edges[b][0] for b in s["bin"]])

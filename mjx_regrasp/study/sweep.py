@@ -41,7 +41,7 @@ from mjx_regrasp.world.grasp_synthesis import GraspError
 
 
 def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs, no_grasp: dict,
-                       skip_pairs=frozenset()) -> tuple[dict, int, list[bool]]:
+                       skip_pairs=frozenset(), ep_cfgs=None) -> tuple[dict, int, list[bool]]:
     """Process 0 alone reads and prepares the store; every process gets the same plan
     (chunk size, which chunks are done). A refusal on process 0 stops every process."""
     leader, multi = jax.process_index() == 0, jax.process_count() > 1
@@ -51,7 +51,8 @@ def _plan_on_process_0(spec: SweepSpec, out: Path, resume: bool, pts, cfgs, no_g
             manifest = store.prepare_dir(out, resume, spec.as_dict())
             backend, n_dev = jax.default_backend(), jax.local_device_count() * jax.process_count()
             chunk_size = resolve_chunk_size(spec, manifest, backend, n_dev)
-            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=skip_pairs)
+            _, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=skip_pairs,
+                                    episode_cfgs=ep_cfgs)
             # a chunk counts as done only if it is the file the manifest recorded (checksum,
             # rows, columns): a truncated or foreign one is computed again
             records = manifest.get("chunk_records", {})
@@ -92,34 +93,37 @@ def _episode_rows(spec: SweepSpec, pts, cfgs, axis_keys, pairs, episode_cfgs=Non
 
 
 def episode_configs(spec: SweepSpec, cfgs: list) -> dict[tuple[int, int], object] | None:
-    """With a drawn `object.scale` ([randomize]) every episode has its own object: its
-    config by (point, episode), the size drawn from the episode's key (randomize.draw, the
-    same value the episode's row stores). None without one."""
-    j = randomize.scale_column(spec.randomize)
-    if j is None:
+    """With drawn config values ([randomize] keys other than the model-field edits) every
+    episode has its own config, by (point, episode): its point's with the values drawn from the
+    episode's key (randomize.draw, the same values its row stores). None without any."""
+    if not randomize.config_axes(spec.randomize):
         return None
-    factors = randomize.draw(spec.randomize, spec.seed, range(spec.episodes_per_point))[:, j]
-    return {(p, e): randomize.scaled_config(cfg, factors[e], f"point {p}, episode {e}")
+    drawn = randomize.draw(spec.randomize, spec.seed, range(spec.episodes_per_point))
+    return {(p, e): randomize.episode_config(cfg, spec.randomize, drawn[e], f"point {p}, episode {e}")
             for p, cfg in enumerate(cfgs) for e in range(spec.episodes_per_point)}
 
 
 def episode_grasp_errors(episode_cfgs: dict | None, skip_points) -> dict[tuple[int, int], str]:
-    """Episodes whose drawn size has no grasp (their point's nominal object has one)."""
-    out = {}
+    """Episodes whose drawn object has no grasp (their point's nominal object may have one);
+    each distinct object is synthesised once, with a progress bar where there are many."""
+    by_model: dict[str, list] = {}
     for (p, e), cfg in (episode_cfgs or {}).items():
-        if p in skip_points:
-            continue
+        if p not in skip_points:
+            by_model.setdefault(randomize.model_key(cfg), []).append(((p, e), cfg))
+    out = {}
+    for pairs in tqdm(by_model.values(), unit="grasp", desc="grasp synthesis", disable=len(by_model) < 8,
+                      leave=False):
         try:
-            scene.grasp_for(cfg)
+            scene.grasp_for(pairs[0][1])
         except GraspError as err:
-            out[(p, e)] = str(err)
+            out.update({pe: str(err) for pe, _ in pairs})
     return out
 
 
 def _with_draws(df: pd.DataFrame, spec: SweepSpec, drawn: np.ndarray) -> pd.DataFrame:
     """The rows with their episodes' drawn values (`drawn` (rows, axes), randomize.draw)."""
     for col, v in zip(randomize.columns(spec.randomize), drawn.T):
-        df[col] = v
+        df[col] = list(v)  # floats, ints or choices: pandas gives each column its type
     return df
 
 
@@ -164,8 +168,10 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
     ep_cfgs = episode_configs(spec, cfgs)  # drawn sizes: every episode its own object (or None)
     no_grasp = grasp_errors(cfgs)
     no_grasp_eps = episode_grasp_errors(ep_cfgs, set(no_grasp))
-    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp, set(no_grasp_eps))
-    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=set(no_grasp_eps))
+    manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp, set(no_grasp_eps),
+                                                          ep_cfgs)
+    group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=set(no_grasp_eps),
+                                       episode_cfgs=ep_cfgs)
     done = {c.name for c, d in zip(chunks, done_flags) if d}
     started = store.now()
     if leader:
@@ -209,13 +215,13 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
     point_params = params_mod.stack([params_mod.from_config(c) for c in cfgs])  # leading axis: points
     signatures = [model_signature(p) for p in pts]
 
-    def variant_key(p: int, e: int):  # a model variant per point's object, or per episode with drawn sizes
-        return signatures[p] if ep_cfgs is None else (signatures[p], e)
+    def variant_key(p: int, e: int):  # a model variant per point's object, or per drawn object
+        return signatures[p] if ep_cfgs is None else (signatures[p], randomize.model_key(ep_cfgs[(p, e)]))
 
     def variant_cfg(p: int, e: int):
         return cfgs[p] if ep_cfgs is None else ep_cfgs[(p, e)]
 
-    model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (the size makes its own model)
+    model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (other draws: own configs)
     model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
     group_progs: dict[int, tuple[runtime.Backend, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
@@ -233,9 +239,11 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
         point_ids = np.array([p for p, _ in mine])
         # each episode's drawn values (from its key alone), drawn once for the whole chunk
         drawn = randomize.draw(spec.randomize, spec.seed, [e for _, e in pairs]) if spec.randomize else None
-        acc, _ = runtime.execute(prog, [e for _, e in mine], jax.tree.map(lambda a, i=point_ids: a[i], point_params),
-                                 [rows[variant_key(p, e)] for p, e in mine],
-                                 randomized=None if not model_axes else drawn[share][:, model_cols])
+        # traced values: the point's, or each episode's own where they were drawn
+        rows_params = (jax.tree.map(lambda a, i=point_ids: a[i], point_params) if ep_cfgs is None
+                       else params_mod.stack([params_mod.from_config(ep_cfgs[pe]) for pe in mine]))
+        acc, _ = runtime.execute(prog, [e for _, e in mine], rows_params, [rows[variant_key(p, e)] for p, e in mine],
+                                 randomized=None if not model_axes else randomize.numeric(drawn[share], model_cols))
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
             acc = _gather_parts(acc, len(pairs), part)

@@ -56,11 +56,12 @@ import numpy as np
 from mjx_regrasp.config import (
     ConfigError,
     config_from_dict,
-    is_traced,
+    traced_in,
     leaves_impl_auto,
     merge_overrides,
     read_toml,
     sections,
+    static_values,
 )
 from mjx_regrasp.world import randomize
 from mjx_regrasp.world.scene import fastest_impl, resolve_impl
@@ -109,7 +110,7 @@ class SweepSpec:
                 "grid": [{"keys": list(a.key), "values": [list(v) for v in a.values]} if isinstance(a.key, tuple)
                          else {"key": a.key, "values": list(a.values)} for a in self.grid],
                 "random": {"samples": self.samples, "axes": [dataclasses.asdict(a) for a in self.random_axes]},
-                "randomize": {a.key: {"low": a.low, "high": a.high, "log": a.log} for a in self.randomize}}
+                "randomize": {a.key: randomize.as_dict(a) for a in self.randomize}}
 
 
 def _int(d, key, lo, default=None):
@@ -292,9 +293,10 @@ def _signature(point: dict[str, Any], keep) -> tuple:
     return tuple(sorted((k, json.dumps(v)) for k, v in point.items() if keep(k)))
 
 
-def static_signature(point: dict[str, Any], model_batched: bool = True) -> tuple:
-    """The values that need their own compile: all but traced (and, if batched, model) keys."""
-    return _signature(point, lambda k: not is_traced(k) and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
+def static_signature(point: dict[str, Any], cfg, model_batched: bool = True) -> tuple:
+    """The values that need their own compile: all but traced (and, if batched, model) keys
+    (traced as the point's config `cfg` has them: config.traced_in)."""
+    return _signature(point, lambda k: not traced_in(cfg, k) and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
 
 
 def model_signature(point: dict[str, Any]) -> tuple:
@@ -343,29 +345,53 @@ def resolve_chunk_size(spec: SweepSpec, manifest: dict, backend: str, n_devices:
 
 
 def structure_key(cfg) -> tuple:
-    """What of the object changes the model's structure, not just its numbers: the shape
-    (the geom type, hence the collision functions), and for the egg mesh its vertices."""
+    """What of the object changes an MJX model's structure, not just its numbers: the shape
+    (the geom type, hence the collision functions), and for the egg mesh its vertices. C MuJoCo
+    steps every episode's own MjModel: any objects share a program."""
     o = cfg.object
+    if cfg.sim.impl == "mujoco":
+        return ()
     return (o.shape, tuple(o.half_extents_m) if o.shape == "egg" else ())
 
 
+def config_group_key(cfg) -> tuple:
+    """What an episode's own config (drawn values) compiles into its program: every static
+    value but the model sections' (batched), and the object's structure."""
+    batched = cfg.sim.impl in MODEL_BATCHED_IMPLS
+    static = {k: v for k, v in static_values(cfg).items()
+              if not (batched and k.split(".")[0] in MODEL_SECTIONS) and k != SEED_KEY}
+    return (json.dumps(static, sort_keys=True), structure_key(cfg))
+
+
 def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None, chunk_size: int | None = None,
-                skip=frozenset(), skip_pairs=frozenset()) -> tuple[list[list[int]], list[Chunk]]:
+                skip=frozenset(), skip_pairs=frozenset(), episode_cfgs=None) -> tuple[list[list], list[Chunk]]:
     """Deterministic chunking: points grouped by static signature and object structure,
     episodes in order. `cfgs` (the points' configs) tell which points run on warp (model keys
     not batched) and what each object's structure is; `chunk_size` overrides the spec's
     (needed when it is "auto"); points in `skip` and (point, episode) pairs in `skip_pairs`
     (no grasp, for the point's object or the episode's drawn size: sweep.run_sweep) get no
-    chunks."""
+    chunks. With `episode_cfgs` (every episode its own config: drawn values) the (point,
+    episode) pairs are grouped by their own configs' programs (config_group_key), each
+    group's pairs in order."""
     size = chunk_size if chunk_size is not None else spec.chunk_size
     if not isinstance(size, int):
         raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
+    if episode_cfgs is not None:
+        by_key: dict[tuple, list] = {}
+        for pi in range(len(pts)):
+            for e in range(spec.episodes_per_point):
+                if pi not in skip and (pi, e) not in skip_pairs:
+                    by_key.setdefault(config_group_key(episode_cfgs[(pi, e)]), []).append((pi, e))
+        pair_groups = list(by_key.values())
+        chunks = [Chunk(g, c // size, tuple(pairs[c : c + size]))
+                  for g, pairs in enumerate(pair_groups) for c in range(0, len(pairs), size)]
+        return pair_groups, chunks
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(pts):
         if i in skip:
             continue
         cfg = cfgs[i] if cfgs is not None else point_config(spec, p)
-        key = (static_signature(p, model_batched=cfg.sim.impl in MODEL_BATCHED_IMPLS), structure_key(cfg))
+        key = (static_signature(p, cfg, model_batched=cfg.sim.impl in MODEL_BATCHED_IMPLS), structure_key(cfg))
         groups.setdefault(key, []).append(i)
     group_points = list(groups.values())
     chunks = []

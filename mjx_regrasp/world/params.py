@@ -1,7 +1,7 @@
 """Every traced number of an episode as one pytree of arrays: the controller's
 (`controller.params`) and the sensors' noise, derived from the config's traced fields.
 
-    p = params.from_config(cfg)          # Params(controller=..., explore=..., noise=..., estimator=...)
+    p = params.from_config(cfg)          # Params(controller=..., explore=..., noise=..., estimator=..., gait=...)
     p.controller.kp_pos, p.explore.eta, p.noise.force_std_n
     p.control                            # what the controller sees: ControlParams
 """
@@ -19,6 +19,7 @@ from mjx_regrasp.controller.params import (
     ControlParams,
     EstimatorParams,
     ExploreParams,
+    GaitParams,
     section_type,
     section_values,
 )
@@ -31,14 +32,16 @@ class Params(NamedTuple):
     explore: ExploreParams
     noise: NoiseParams
     estimator: EstimatorParams
+    gait: GaitParams
 
     @property
     def control(self) -> ControlParams:
-        return ControlParams(controller=self.controller, explore=self.explore, estimator=self.estimator)
+        return ControlParams(controller=self.controller, explore=self.explore, estimator=self.estimator,
+                             gait=self.gait)
 
 
 _TYPES = {"controller": ControllerParams, "explore": ExploreParams, "noise": NoiseParams,
-          "estimator": EstimatorParams}
+          "estimator": EstimatorParams, "gait": GaitParams}
 
 
 def section_from_config(section) -> NamedTuple:

@@ -16,10 +16,10 @@ from mjx_regrasp.controller import gait
 from mjx_regrasp.controller.params import ControlParams, params_of
 from mjx_regrasp.controller.spec import ControllerSpec
 
-SPEC = ControllerSpec()
-RETURN = ControllerSpec(gait=GaitConfig(reposition=True))
+SPEC = ControllerSpec(gait=GaitConfig.of_preset("paper"))  # the paper's gait: no RETURN
+RETURN = ControllerSpec()  # the default gait: RETURN after each MOVE
 PARAMS = ControlParams(controller=params_of(ControllerConfig()), explore=params_of(ExplorationConfig()),
-                       estimator=params_of(EstimatorConfig()))
+                       estimator=params_of(EstimatorConfig()), gait=params_of(GaitConfig()))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,7 @@ def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params):
         step = jax.jit(lambda ca, o, t, ctl=ctl: ctl.step(ca, o, t, jax.random.PRNGKey(0), params))
         sch = ctl.schedule
         move = sch.fixed + sch.settle + sch.relax + 2  # the first visit's MOVE, not a logged cycle
-        explore = sch.fixed + sch.settle + sch.relax + sch.move + 2
+        explore = sch.fixed + sch.settle + sch.relax + sch.move + sch.ret + 2
         assert SPEC.log_every > 1 and not bool(controller_mod.Controller(SPEC, kin).logged_cycle(move))
         carry = ctl.init(z0, obs, params)
         out[name] = {t: step(carry, obs, jnp.asarray(t)) for t in (move, explore)}
@@ -116,12 +116,12 @@ def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_
     start = sch.fixed + sch.settle
     for tau, phase in ((2, gait.RELAX), (sch.relax + 2, gait.MOVE), (sch.relax + sch.move + 2, gait.RETURN),
                        (sch.relax + sch.move + sch.ret + 2, gait.EXPLORE)):
-        ph = gait.at(sch, jnp.asarray(start + tau))
+        ph = gait.at(sch, jnp.asarray(start + tau), RETURN.gait.rotation_step_rad)
         assert int(ph.phase) == phase
         expected = np.arange(4) == int(ph.active) if phase in (gait.MOVE, gait.RETURN) else np.zeros(4, bool)
         np.testing.assert_array_equal(np.asarray(with_return.limit_aware(ph)), expected)
     paper = controller_mod.Controller(SPEC, hand[0])
-    assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2))) is None
+    assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2), SPEC.gait.rotation_step_rad)) is None
 
 
 def test_every_finger_but_a_returning_one_follows_eq1(hand):
@@ -136,7 +136,7 @@ def test_every_finger_but_a_returning_one_follows_eq1(hand):
     dx_return = -jnp.ones((4, 3))
     start = sch.fixed + sch.settle
     for tau, phase in ((sch.relax + sch.move + sch.ret + 2, gait.EXPLORE), (sch.relax + sch.move + 2, gait.RETURN)):
-        ph = gait.at(sch, jnp.asarray(start + tau))
+        ph = gait.at(sch, jnp.asarray(start + tau), RETURN.gait.rotation_step_rad)
         assert int(ph.phase) == phase
         active = np.arange(4) == int(ph.active)
         returning = jnp.asarray(active & (phase == gait.RETURN))

@@ -11,9 +11,9 @@ from mjx_regrasp.controller.spec import ControllerSpec
 
 
 def test_gait_visits_r_m_f_t_with_s_none_between():
-    spec = ControllerSpec(gait=GaitConfig(cycles=2))
+    spec = ControllerSpec(gait=GaitConfig.of_preset("paper", cycles=2))
     s = gait.schedule(spec)
-    ph = jax.vmap(lambda t: gait.at(s, t))(jnp.arange(s.total))
+    ph = jax.vmap(lambda t: gait.at(s, t, spec.gait.rotation_step_rad))(jnp.arange(s.total))
     phase, active = np.asarray(ph.phase), np.asarray(ph.active)
     assert (phase[: s.fixed] == gait.FIXED).all() and (phase[s.fixed : s.fixed + s.settle] == gait.SETTLE).all()
     assert (active[: s.fixed + s.settle] == gait.NONE).all()
@@ -45,7 +45,7 @@ def test_gait_with_reposition_inserts_return_after_move():
     assert s.ret == g.return_cycles and s.visit_len == (g.relax_cycles + s.ret + g.move_cycles
                                                         + spec.explore.max_cycles + g.regrip_cycles)
     t = np.arange(s.fixed + s.settle, s.fixed + s.settle + s.visit_len)
-    ph = jax.vmap(lambda x: gait.at(s, x))(jnp.asarray(t))
+    ph = jax.vmap(lambda x: gait.at(s, x, g.rotation_step_rad))(jnp.asarray(t))
     phase = np.asarray(ph.phase)
     runs = [int(p) for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
     assert runs == [gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP]
@@ -53,4 +53,19 @@ def test_gait_with_reposition_inserts_return_after_move():
     rot = np.asarray(ph.rotation_rad)[phase == gait.RETURN]
     np.testing.assert_allclose(rot, g.rotation_step_rad, rtol=1e-6)
     assert (np.asarray(ph.blend)[phase == gait.RETURN] == 0).all()
-    assert gait.schedule(ControllerSpec()).ret == 0  # the paper's gait has no RETURN
+    assert gait.schedule(ControllerSpec(gait=GaitConfig.of_preset("paper"))).ret == 0  # the paper's: no RETURN
+    assert gait.schedule(ControllerSpec()).ret == g.return_cycles  # the default gait returns
+
+
+def test_the_rotation_step_is_traced_and_its_sign_mirrors_the_targets():
+    """gait.rotation_step_rad enters as an input: one compiled schedule serves steps of either
+    sign and size, the targets of -step are those of +step negated, the phases the same."""
+    spec = ControllerSpec()
+    s = gait.schedule(spec)
+    at = jax.jit(jax.vmap(lambda t, step: gait.at(s, t, step), in_axes=(0, None)))
+    t = jnp.arange(s.total)
+    plus, minus, big = at(t, 0.05), at(t, -0.05), at(t, 0.15)
+    np.testing.assert_array_equal(np.asarray(plus.phase), np.asarray(minus.phase))
+    np.testing.assert_array_equal(np.asarray(plus.rotation_rad), -np.asarray(minus.rotation_rad))
+    np.testing.assert_allclose(np.asarray(big.rotation_rad), 3 * np.asarray(plus.rotation_rad), rtol=1e-6)
+    assert at._cache_size() == 1

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 from mujoco import mjx
 from presets import TINY_BASE
 
@@ -24,12 +25,12 @@ AXES = randomize.parse({"object.friction": {"low": 0.6, "high": 1.4},
 
 
 def test_draws_come_from_the_episode_key_alone():
-    a = randomize.draw(AXES, 5, np.arange(6))
-    b = randomize.draw(AXES, 5, [3, 4, 5])
+    a = randomize.numeric(randomize.draw(AXES, 5, np.arange(6)))
+    b = randomize.numeric(randomize.draw(AXES, 5, [3, 4, 5]))
     np.testing.assert_array_equal(a[3:], b)  # not the batch or chunk
-    assert not np.allclose(a, randomize.draw(AXES, 6, np.arange(6)))  # the seed
+    assert not np.allclose(a, randomize.numeric(randomize.draw(AXES, 6, np.arange(6))))  # the seed
     assert ((a[:, 0] >= 0.6) & (a[:, 0] <= 1.4)).all() and ((a[:, 1] >= 0.03) & (a[:, 1] <= 0.12)).all()
-    many = randomize.draw(AXES, 0, np.arange(2000))
+    many = randomize.numeric(randomize.draw(AXES, 0, np.arange(2000)))
     # log-uniform: log(mass) uniform, so its median is the geometric mean (2000 draws: 3 % tolerance)
     assert np.median(many[:, 1]) == pytest.approx(np.sqrt(0.03 * 0.12), rel=0.03)
     assert np.median(many[:, 0]) == pytest.approx(1.0, rel=0.03)
@@ -40,7 +41,14 @@ def test_draws_come_from_the_episode_key_alone():
     ({"object.friction": {"low": 1.0, "high": 0.5}}, "low < high"),
     ({"object.friction": {"low": 0.01, "high": 0.5}}, "object.friction: expected >= 0.05"),
     ({"object.mass_kg": {"low": 0.0, "high": 0.1, "log": True}}, "log sampling needs low > 0"),
-    ({"object.friction": [0.5, 1.0]}, "expected {low = ..., high = ..., log = false}"),
+    ({"object.friction": [0.5, 1.0]}, r"expected \{low = ..., high = ...\} or \{choices"),
+    ({"object.shape": {"low": 0, "high": 1}}, r"expected \{choices"),
+    ({"object.shape": {"choices": ["sphere", "cube"]}}, "distinct choices from"),
+    ({"gait.cycles": {"low": 1, "high": 6}}, "integer = true"),
+    ({"gait.rotation_step_rad": {"low": 0.01, "high": 0.6, "signed": True}}, "gait.rotation_step_rad: expected >= -0.5"),
+    ({"sim.timestep_s": {"low": 0.001, "high": 0.002}}, "cannot be drawn per episode"),
+    ({"object.aspect": {"low": 1.0, "high": 1.5}}, "need object.extent_m"),
+    ({"object.scale": {"low": 0.9, "high": 1.1}, "object.extent_m": {"low": 0.03, "high": 0.05}}, "not both"),
 ])
 def test_bad_randomize_tables_name_the_key(table, fragment):
     with pytest.raises(ConfigError, match=fragment):
@@ -72,7 +80,7 @@ def test_a_drawn_slippery_object_drops_and_the_draws_are_stored(tmp_path, impl):
     out = sweep.run_sweep(spec, tmp_path / impl, progress=False)
     e = pd.read_parquet(out / "episodes.parquet")
     np.testing.assert_allclose(e[["randomize.object.friction", "randomize.object.mass_kg"]].to_numpy(),
-                               randomize.draw(spec.randomize, 0, [0, 1]))
+                               randomize.numeric(randomize.draw(spec.randomize, 0, [0, 1])))
     assert e["dropped"].all()  # at mu = 0.05 nothing holds the sphere (the nominal mu = 1 holds it)
     binned = pd.read_csv(out / "summary_randomized.csv")
     assert set(binned["randomized"]) == {"object.friction", "object.mass_kg"} and binned["n"].sum() == 4
@@ -109,7 +117,7 @@ def test_a_drawn_size_gives_each_episode_its_own_object_and_grasp(tmp_path, monk
                         "randomize": {"object.scale": {"low": 0.98, "high": 1.04}}})
     out = sweep.run_sweep(spec, tmp_path / "s", progress=False)
     e = pd.read_parquet(out / "episodes.parquet")
-    scale = randomize.draw(spec.randomize, 0, [0, 1, 2])[:, 0]
+    scale = randomize.numeric(randomize.draw(spec.randomize, 0, [0, 1, 2]))[:, 0]
     np.testing.assert_allclose(e["randomize.object.scale"], scale)
     np.testing.assert_allclose(e["object_extent_m"], 0.05 * scale)
     assert list(e["no_grasp"]) == [True, False, False]
@@ -137,9 +145,41 @@ def test_bad_size_draws_name_the_key(tmp_path, table, fragment):
     assert not (tmp_path / "s").exists()
 
 
-def test_the_eggs_size_is_not_drawn(tmp_path):
-    spec = parse_sweep({"name": "s", "base": merge_overrides(TINY_BASE, ["sim.impl='mujoco'", "object.shape='egg'"]),
-                        "episodes_per_point": 1, "randomize": {"object.scale": {"low": 0.9, "high": 1.1}}})
-    with pytest.raises(ConfigError, match="egg's mesh"):
-        sweep.run_sweep(spec, tmp_path / "s", progress=False)
-    assert not (tmp_path / "s").exists()
+def test_geometry_gives_the_drawn_extent_and_aspect():
+    """randomize.geometry: the largest extent across is the drawn one, the largest over the
+    smallest extent the drawn aspect (a capsule at least CAPSULE_MIN_ASPECT), an ellipsoid's long
+    semi-axis on the drawn axis."""
+    for shape in ("sphere", "ellipsoid", "capsule", "cylinder", "egg"):
+        for long_axis in randomize.AXES_XYZ:
+            h = randomize.geometry(shape, 0.05, 1.4, long_axis)
+            assert 2 * max(h) == pytest.approx(0.05)
+            want = 1.0 if shape == "sphere" else 1.4
+            assert max(h) / min(h) == pytest.approx(want)
+            if shape == "ellipsoid":
+                assert int(np.argmax(h)) == randomize.AXES_XYZ.index(long_axis)
+    h = randomize.geometry("capsule", 0.05, 1.0)
+    assert h[2] / h[0] == pytest.approx(randomize.CAPSULE_MIN_ASPECT)
+
+
+def test_drawn_config_values_make_each_episode_its_own_config():
+    """Choices, integers and signed values: drawn from the episode key alone, both signs of a
+    signed value equally likely and mirrored, each episode's config carrying them."""
+    axes = randomize.parse({"object.shape": {"choices": ["sphere", "egg"]},
+                            "object.extent_m": {"low": 0.03, "high": 0.07},
+                            "gait.rotation_step_rad": {"low": 0.035, "high": 0.175, "signed": True},
+                            "gait.cycles": {"low": 1, "high": 6, "integer": True}})
+    many = randomize.draw(axes, 3, np.arange(4000))
+    assert set(many[:, 0]) == {"sphere", "egg"} and set(many[:, 3]) == set(range(1, 7))
+    step = many[:, 2].astype(float)
+    assert (np.abs(step) >= 0.035).all() and (np.abs(step) <= 0.175).all()
+    assert (step < 0).mean() == pytest.approx(0.5, abs=0.03)
+    # the two signs' magnitudes come from one distribution (two-sample Kolmogorov-Smirnov)
+    assert stats.ks_2samp(step[step > 0], -step[step < 0]).pvalue > 1e-3
+    np.testing.assert_array_equal(randomize.draw(axes, 3, [7, 8])[:, 2], many[7:9, 2])
+    base = load_config()
+    for row in many[:20]:
+        cfg = randomize.episode_config(base, axes, row, "test")
+        assert cfg.object.shape == row[0] and cfg.gait.cycles == row[3]
+        assert cfg.gait.rotation_step_rad == row[2] and 2 * max(cfg.object.half_extents_m) == pytest.approx(row[1])
+    assert randomize.parse({k: randomize.as_dict(a) for k, a in zip(
+        ["object.shape", "object.extent_m", "gait.rotation_step_rad", "gait.cycles"], axes)}) == axes
