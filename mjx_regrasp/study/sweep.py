@@ -103,7 +103,7 @@ def episode_configs(spec: SweepSpec, cfgs: list) -> dict[tuple[int, int], object
             for p, cfg in enumerate(cfgs) for e in range(spec.episodes_per_point)}
 
 
-def episode_grasp_errors(episode_cfgs: dict | None, skip_points) -> dict[tuple[int, int], str]:
+def episode_grasp_errors(episode_cfgs: dict | None, skip_points, progress: bool = False) -> dict[tuple[int, int], str]:
     """Episodes whose drawn object has no grasp (their point's nominal object may have one);
     each distinct object is synthesised once, with a progress bar where there are many."""
     by_model: dict[str, list] = {}
@@ -111,7 +111,7 @@ def episode_grasp_errors(episode_cfgs: dict | None, skip_points) -> dict[tuple[i
         if p not in skip_points:
             by_model.setdefault(randomize.model_key(cfg), []).append(((p, e), cfg))
     out = {}
-    for pairs in tqdm(by_model.values(), unit="grasp", desc="grasp synthesis", disable=len(by_model) < 8,
+    for pairs in tqdm(by_model.values(), unit="grasp", desc="grasp synthesis", disable=not progress or len(by_model) < 8,
                       leave=False):
         try:
             scene.grasp_for(pairs[0][1])
@@ -167,7 +167,7 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
         raise ConfigError("[randomize] draws model fields per episode: it needs sim.impl 'jax' or 'mujoco', not 'warp'")
     ep_cfgs = episode_configs(spec, cfgs)  # drawn sizes: every episode its own object (or None)
     no_grasp = grasp_errors(cfgs)
-    no_grasp_eps = episode_grasp_errors(ep_cfgs, set(no_grasp))
+    no_grasp_eps = episode_grasp_errors(ep_cfgs, set(no_grasp), progress and leader)
     manifest, chunk_size, done_flags = _plan_on_process_0(spec, out, resume, pts, cfgs, no_grasp, set(no_grasp_eps),
                                                           ep_cfgs)
     group_points, chunks = plan_chunks(spec, pts, cfgs, chunk_size, skip=set(no_grasp), skip_pairs=set(no_grasp_eps),

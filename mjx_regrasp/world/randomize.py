@@ -21,11 +21,13 @@ floor(u n)-th, an integer floor(low + u (high - low + 1)), a signed value -+ the
 low + |2u - 1| (high - low) (negative for u < 1/2: the two signs mirror each other).
 
 Where a value goes:
-- friction and mass are edits of one model's fields (MJX: the batched mjx.Model leaves under
-  vmap; C MuJoCo: an edited copy of the MjModel). Mass: body_mass and body_inertia (scaled
-  by the mass ratio); MuJoCo's compile-time invweights stay those of the nominal mass.
-- every other key makes the episode its own config (`episode_config`): an object or grasp
-  value its own model variant with its own grasp (synthesised on the host before the sweep
+- friction and mass alone are edits of one model's fields (MJX: the batched mjx.Model leaves
+  under vmap; C MuJoCo: an edited copy of the MjModel). Mass: body_mass and body_inertia
+  (scaled by the mass ratio); MuJoCo's compile-time invweights stay those of the nominal mass.
+  The grasp is the nominal object's (synthesised for the config's friction).
+- any other key makes the episode its own config (`episode_config`), friction and mass then
+  included: an object or grasp value its own model variant with its own grasp, synthesised
+  for its own friction (synthesised on the host before the sweep
   runs; an episode with none is a counted no-grasp row with its drawn values), a traced value
   its own params row, any other value (gait.cycles, noise.vision_latency_cycles, ...) its
   own compile group. The egg's mesh is compiled into MJX programs: on MJX every drawn egg
@@ -185,7 +187,10 @@ def _uniforms(seed, episodes, n_axes: int):
 
 
 def model_axes(axes: tuple[Axis, ...]) -> tuple[Axis, ...]:
-    """The axes that edit one model's fields (all but the size, which makes its own model)."""
+    """The axes applied as edits of one model's fields: friction and mass, where nothing else
+    is drawn (with any other drawn key each episode is its own config, built with them)."""
+    if config_axes(axes):
+        return ()
     return tuple(a for a in axes if a.key in MODEL_KEYS)
 
 
@@ -228,13 +233,14 @@ def geometry(shape: str, extent_m: float, aspect: float = 1.0, long_axis: str = 
 
 def episode_config(cfg: Config, axes: tuple[Axis, ...], values, where: str) -> Config:
     """cfg with one episode's drawn values (`values`, one per axis as `draw` gives them): every
-    config key set, the object's geometry made from extent/aspect/long axis, then scaled by a
-    drawn object.scale; the model-field edits (friction, mass) are left to apply_mj/apply_mjx.
-    Validated as a config (`where` names the episode in the error)."""
+    config key set (friction and mass too: the episode's own model is built with them and its
+    grasp synthesised for them, so no edits are left), the object's geometry made from
+    extent/aspect/long axis, then scaled by a drawn object.scale. Validated as a config
+    (`where` names the episode in the error)."""
     data = to_dict(cfg)
     drawn = {a.key: v for a, v in zip(axes, values)}
     for key, v in drawn.items():
-        if key in MODEL_KEYS or key in GEOMETRY_KEYS or key == SCALE:
+        if key in GEOMETRY_KEYS or key == SCALE:
             continue
         section, name = key.split(".")
         data[section][name] = v

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full su
 def test_params_types_are_the_traced_fields_in_order():
     p = params_mod.from_config(config_from_dict({}))
     with_traced = {name: cls for name, cls in sections().items() if traced_fields(cls)}
-    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise", "estimator"}
+    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise", "estimator", "gait"}
     for name, cls in with_traced.items():
         assert type(getattr(p, name))._fields == tuple(f.name for f in traced_fields(cls))
 
@@ -31,7 +31,7 @@ def test_a_choice_enters_as_its_index():
 
 def _other_traced_values():
     """A valid config in which every traced field differs from the default."""
-    d = to_dict(config_from_dict({}))
+    d = to_dict(config_from_dict({"gait": {"preset": "paper"}}))  # the scene fixture's gait (static)
     for key in traced_keys():
         section, name = key.split(".")
         field = next(f for f in dataclasses.fields(sections()[section]) if f.name == name)
