@@ -57,6 +57,13 @@ OFFSETS_RAD = tuple(math.radians(a) for a in (0, 10, -10, 20, -20))
 # contacts on a circle tilted out of the grasp plane (towards +y: the palm); a large object
 # is held ahead of its equator
 ELEVATIONS_RAD = tuple(math.radians(a) for a in (0, 15, 25, 35, -15))
+# a second pass, only where none of the first holds: wider and narrower crosses turned
+# further and tilted less (a slippery object's forces must lie closer to its normals: the
+# 5 cm sphere at friction 0.5 and 0.6 finds its grasp here, at spread 85 deg and offset
+# -30 deg, or tilted 8 deg; every object with a grasp in the first pass keeps it)
+MORE_SPREADS_RAD = tuple(math.radians(a) for a in (95, 45))
+MORE_OFFSETS_RAD = tuple(math.radians(a) for a in (30, -30))
+MORE_ELEVATIONS_RAD = tuple(math.radians(a) for a in (8, -8))
 # the centre grid about the seed, palm frame: x across the palm, y (negative: away from it),
 # z along the fingers; offsets from the seed, m (a larger object sits further out)
 GRID_M = (np.arange(-12, 13, 4) * 1e-3, np.arange(-36, 9, 4) * 1e-3, np.arange(-12, 21, 4) * 1e-3)
@@ -236,7 +243,7 @@ def turned(quat, turn_rad: float) -> np.ndarray:
 class _Candidates:
     """The (orientation, azimuths, points, normals, closure) of every (turn, pattern) that
     passes closure, seed-nearest first, computed as they are asked for: the common case (the
-    seed passes) uses the first alone, and evaluating all 400 patterns up front cost 4-5 s of
+    seed passes) uses the first alone, and evaluating all 400 first-pass patterns up front cost 4-5 s of
     host time per synthesis (2-core CPU). `best` is the closest miss seen so far (for the
     error where none passes)."""
 
@@ -248,9 +255,14 @@ class _Candidates:
         if g.azimuth_rad:
             self.patterns = [(np.asarray(g.azimuth_rad, float), 0.0)]
         else:
-            combos = sorted(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD),
-                            key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
-            self.patterns = [(pattern(s, o), e) for s, o, e in combos]
+            def nearest_first(combos):
+                return sorted(combos, key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
+
+            first = nearest_first(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD))
+            wider = itertools.product(SPREADS_RAD + MORE_SPREADS_RAD, OFFSETS_RAD + MORE_OFFSETS_RAD,
+                                      ELEVATIONS_RAD + MORE_ELEVATIONS_RAD)
+            second = nearest_first(set(wider) - set(first))
+            self.patterns = [(pattern(s, o), e) for s, o, e in first + second]
 
     def __iter__(self):
         g, out = self.cfg.grasp, []
@@ -313,10 +325,8 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
         trees = reach_map(kin, g.joint_margin)
     fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
-    # every (turn, pattern) pair that passes closure (400 at most): the 7 cm sphere's first
-    # placement with clearance comes after 32 of them (elevation 25 deg); the whole search of an
-    # object without a grasp takes 3-5 s once the IK is compiled, 7-10 s in a fresh process
-    # (6-7 cm cylinders, 2-core CPU)
+    # every (turn, pattern) pair that passes closure (400 in the first pass, 1176 in all): the
+    # 7 cm sphere's first placement with clearance comes after 32 of them (elevation 25 deg)
     for quat, az, pts, nrm, c in itertools.chain([first], cands):
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:

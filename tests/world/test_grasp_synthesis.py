@@ -29,12 +29,14 @@ def _cfg(shape, size_m, *extra):
     return load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}", *extra])
 
 
-CASES = [*((shape, size_m) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06)]
+# and a slippery object: the 5 cm sphere at friction 0.5 (found in the second pass of patterns)
+CASES = [*((shape, size_m, 1.0) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06, 1.0),
+         ("sphere", 0.05, 0.5)]
 
 
-@pytest.mark.parametrize("shape, size_m", CASES)
-def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m):
-    cfg = _cfg(shape, size_m)
+@pytest.mark.parametrize("shape, size_m, friction", CASES)
+def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m, friction):
+    cfg = _cfg(shape, size_m, f"object.friction={friction}")
     if (shape, size_m) in NO_GRASP:
         with pytest.raises(grasp_synthesis.GraspError, match=NO_GRASP[shape, size_m]) as e:
             scene.make_scene(cfg)
