@@ -149,5 +149,5 @@ def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_count
     assert (no_grasp["n"], no_grasp["no_grasp"], no_grasp["held"], no_grasp["success_rate"]) == (1, 1, 0, 0.0)
     manifest = json.loads((out / "manifest.json").read_text())
     assert "link" in manifest["no_grasp"]["5"] and "mf_middle" in manifest["no_grasp"]["5"]
-    assert manifest["compile_groups"] == 5  # one per shape: the geom type is compiled in
+    assert manifest["compile_groups"] == 1  # C MuJoCo: every episode steps its own MjModel, one program
     assert any(p.name == "shapes.png" for p in plot_sweep(out))

@@ -103,17 +103,39 @@ def test_rotation_about_x_unwraps_past_two_pi():
 
 def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     """1 mm / 0.01 rad white noise on every vision frame (per axis), the paper's tactile and
-    force noise, one finger visit at the default phase lengths: with the estimator the hand
+    force noise, one finger visit (the paper's gait: R's) at the default phase lengths: with the estimator the hand
     holds the sphere within both of the paper's bounds (without it, the same noise drops
     98.6 % of such episodes; over a whole gait cycle 63/64 episodes meet both,
     docs/results.md; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
     On C MuJoCo (the CPU default; the estimator and controller are the same program, and
     MJX's closed loop is tested above)."""
-    cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=1", "noise.object_pos_std_m=0.001",
-                                 "noise.object_rot_std_rad=0.01"])
+    cfg = load_config(overrides=["sim.impl=mujoco", "gait.preset=paper", "gait.max_visits=1",
+                                 "noise.object_pos_std_m=0.001", "noise.object_rot_std_rad=0.01"])
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
     assert not m["dropped"].any()
     assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
     assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
     assert m["meets_bounds"].all()
     assert (m["estimate_rot_error_rms_rad"] < 0.006).all() and (m["estimate_pos_error_rms_m"] < 0.5e-3).all()
+
+
+def test_a_mirrored_task_gives_a_mirrored_result(programs):
+    """The default gait turns the object either way: two finger visits (the thumb's and the
+    fore finger's) of +5 deg and of -5 deg, the step traced (one compiled program for both),
+    the same noise draws. Both directions hold, the achieved turns mirror each other within
+    presets.ROTATION_TOL_RAD, and both stay within twice the paper's orientation bound: +5 deg
+    meets the bound (0.0073-0.0075 rad), -5 deg does not (0.0145-0.0149 rad: the estimator's
+    belief leaves the vision by 8 mrad during the fore finger's MOVE, and without the
+    estimator this task drops; docs/results.md). On C MuJoCo (the CPU default)."""
+    out = {}
+    for sign in (1, -1):
+        cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=2",
+                                     f"gait.rotation_step_rad={sign * np.radians(5.0)}"])
+        out[sign], _, _ = experiments.run_batch(cfg, 2, programs=programs)
+    for m in out.values():
+        assert not m["dropped"].any()
+        assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
+        assert (m["orientation_error_max_rad"] < 2 * ORIENTATION_BOUND_RAD).all()
+    assert out[1]["meets_bounds"].all()
+    np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"], atol=ROTATION_TOL_RAD)
+    np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), 2 * np.radians(5.0), atol=ROTATION_TOL_RAD)

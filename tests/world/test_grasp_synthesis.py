@@ -20,8 +20,9 @@ IK_TOL_M = 1e-4  # grasp.ik_tolerance_m's default
 ASPECT = {"sphere": (0.5, 0.5, 0.5), "ellipsoid": (0.4, 0.5, 0.425), "capsule": (0.35, 0.35, 0.5),
           "cylinder": (0.4, 0.4, 0.5), "egg": (0.38, 0.38, 0.5)}  # as sweeps/shapes.toml
 # measured: the 6 cm cylinder's reachable placements all put the middle finger's links inside
-# it (at best -2.79 mm), the 7 cm cylinder's its joints at their limits (docs/results.md)
-NO_GRASP = {("cylinder", 0.06): "brings a link too close", ("cylinder", 0.07): "puts a joint near its limit"}
+# it (at best -2.79 mm); the 7 cm cylinder's first-pass placements put its joints at their
+# limits, and those the second pass reaches put the middle finger's links inside it
+NO_GRASP = {("cylinder", 0.06): "brings a link too close", ("cylinder", 0.07): "brings a link too close"}
 
 
 def _cfg(shape, size_m, *extra):
