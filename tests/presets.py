@@ -12,7 +12,8 @@ MJX_JAX = "sim.impl=jax"
 # one finger visit of 110 control cycles, as config overrides (`load_config(overrides=...)`), on
 # the paper's gait (R first, no RETURN): the machinery's tests; the default gait has its own
 PAPER_GAIT = "gait.preset=paper"
-TINY = [MJX_JAX, PAPER_GAIT, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
+TINY = [MJX_JAX, PAPER_GAIT, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
+        "gait.relax_cycles=20",
         "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
 TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
 

@@ -36,7 +36,8 @@ def main() -> None:
         np.savez_compressed(args.out, **{k: log[k] for k in FIELDS})
     s = gait.schedule(controller_spec(cfg))
     t = log["t"][0]
-    visit = np.asarray(gait.at(s, t, cfg.gait.rotation_step_rad).visit)  # the schedule's own visit index of each logged cycle
+    # the schedule's own visit index of each logged cycle
+    visit = np.asarray(gait.at(s, t, cfg.gait.rotation_step_rad).visit)
     print(f"{len(eps)} episodes in {wall:.0f} s; the metric is over every cycle, the log every {cfg.episode.log_every}")
     for i, e in enumerate(eps):
         manip = log["phase"][i] >= gait.RELAX

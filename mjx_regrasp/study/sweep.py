@@ -111,7 +111,8 @@ def episode_grasp_errors(episode_cfgs: dict | None, skip_points, progress: bool 
         if p not in skip_points:
             by_model.setdefault(randomize.model_key(cfg), []).append(((p, e), cfg))
     out = {}
-    for pairs in tqdm(by_model.values(), unit="grasp", desc="grasp synthesis", disable=not progress or len(by_model) < 8,
+    for pairs in tqdm(by_model.values(), unit="grasp", desc="grasp synthesis",
+                      disable=not progress or len(by_model) < 8,
                       leave=False):
         try:
             scene.grasp_for(pairs[0][1])

@@ -56,12 +56,12 @@ import numpy as np
 from mjx_regrasp.config import (
     ConfigError,
     config_from_dict,
-    traced_in,
     leaves_impl_auto,
     merge_overrides,
     read_toml,
     sections,
     static_values,
+    traced_in,
 )
 from mjx_regrasp.world import randomize
 from mjx_regrasp.world.scene import fastest_impl, resolve_impl
@@ -296,7 +296,8 @@ def _signature(point: dict[str, Any], keep) -> tuple:
 def static_signature(point: dict[str, Any], cfg, model_batched: bool = True) -> tuple:
     """The values that need their own compile: all but traced (and, if batched, model) keys
     (traced as the point's config `cfg` has them: config.traced_in)."""
-    return _signature(point, lambda k: not traced_in(cfg, k) and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
+    return _signature(point, lambda k: not traced_in(cfg, k)
+                      and not (model_batched and k.split(".")[0] in MODEL_SECTIONS))
 
 
 def model_signature(point: dict[str, Any]) -> tuple:
@@ -376,27 +377,24 @@ def plan_chunks(spec: SweepSpec, pts: list[dict], cfgs=None, chunk_size: int | N
     size = chunk_size if chunk_size is not None else spec.chunk_size
     if not isinstance(size, int):
         raise ConfigError("plan_chunks: chunk_size 'auto' must be resolved first (resolve_chunk_size)")
-    if episode_cfgs is not None:
+    if episode_cfgs is not None:  # each pair by its own config's program
         by_key: dict[tuple, list] = {}
         for pi in range(len(pts)):
             for e in range(spec.episodes_per_point):
                 if pi not in skip and (pi, e) not in skip_pairs:
                     by_key.setdefault(config_group_key(episode_cfgs[(pi, e)]), []).append((pi, e))
-        pair_groups = list(by_key.values())
-        chunks = [Chunk(g, c // size, tuple(pairs[c : c + size]))
-                  for g, pairs in enumerate(pair_groups) for c in range(0, len(pairs), size)]
-        return pair_groups, chunks
-    groups: dict[tuple, list[int]] = {}
-    for i, p in enumerate(pts):
-        if i in skip:
-            continue
-        cfg = cfgs[i] if cfgs is not None else point_config(spec, p)
-        key = (static_signature(p, cfg, model_batched=cfg.sim.impl in MODEL_BATCHED_IMPLS), structure_key(cfg))
-        groups.setdefault(key, []).append(i)
-    group_points = list(groups.values())
-    chunks = []
-    for g, idx in enumerate(group_points):
-        pairs = [(pi, e) for pi in idx for e in range(spec.episodes_per_point) if (pi, e) not in skip_pairs]
-        for c in range(0, len(pairs), size):
-            chunks.append(Chunk(g, c // size, tuple(pairs[c : c + size])))
+        group_points = pair_groups = list(by_key.values())
+    else:  # points by their static signature, each point's episodes in order
+        groups: dict[tuple, list[int]] = {}
+        for i, p in enumerate(pts):
+            if i in skip:
+                continue
+            cfg = cfgs[i] if cfgs is not None else point_config(spec, p)
+            key = (static_signature(p, cfg, model_batched=cfg.sim.impl in MODEL_BATCHED_IMPLS), structure_key(cfg))
+            groups.setdefault(key, []).append(i)
+        group_points = list(groups.values())
+        pair_groups = [[(pi, e) for pi in idx for e in range(spec.episodes_per_point) if (pi, e) not in skip_pairs]
+                       for idx in group_points]
+    chunks = [Chunk(g, c // size, tuple(pairs[c : c + size]))
+              for g, pairs in enumerate(pair_groups) for c in range(0, len(pairs), size)]
     return group_points, chunks

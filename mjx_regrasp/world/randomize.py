@@ -128,7 +128,8 @@ def _parse_axis(key, spec) -> Axis:
         raise ConfigError(f"{where}: log sampling needs low > 0, signed a magnitude low >= 0")
     is_int = field is not None and field.type in ("int", int)
     if flags["integer"] != is_int and not derived:
-        raise ConfigError(f"{where}: {'an integer key needs integer = true' if is_int else 'integer = true is for integer keys'}")
+        why = "an integer key needs integer = true" if is_int else "integer = true is for integer keys"
+        raise ConfigError(f"{where}: {why}")
     if flags["integer"] and (lo != int(lo) or hi != int(hi)):
         raise ConfigError(f"{where}: integer bounds must be whole numbers, got {lo!r}, {hi!r}")
     if derived:
@@ -192,12 +193,6 @@ def model_axes(axes: tuple[Axis, ...]) -> tuple[Axis, ...]:
     if config_axes(axes):
         return ()
     return tuple(a for a in axes if a.key in MODEL_KEYS)
-
-
-def scale_column(axes: tuple[Axis, ...]) -> int | None:
-    """Where the drawn size factor is among the axes, or None."""
-    keys = [a.key for a in axes]
-    return keys.index(SCALE) if SCALE in keys else None
 
 
 def config_axes(axes: tuple[Axis, ...]) -> tuple[Axis, ...]:

@@ -121,7 +121,8 @@ def test_limit_aware_ik_is_the_active_finger_in_move_and_return_with_reposition_
         expected = np.arange(4) == int(ph.active) if phase in (gait.MOVE, gait.RETURN) else np.zeros(4, bool)
         np.testing.assert_array_equal(np.asarray(with_return.limit_aware(ph)), expected)
     paper = controller_mod.Controller(SPEC, hand[0])
-    assert paper.limit_aware(gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2), SPEC.gait.rotation_step_rad)) is None
+    ph = gait.at(paper.schedule, jnp.asarray(start + sch.relax + 2), SPEC.gait.rotation_step_rad)
+    assert paper.limit_aware(ph) is None
 
 
 def test_every_finger_but_a_returning_one_follows_eq1(hand):

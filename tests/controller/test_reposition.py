@@ -21,7 +21,8 @@ def test_return_step_lifts_travels_to_the_lead_direction_and_is_speed_limited():
 
     def step(ph, centres, touching=False, measured=None):
         measured = centres if measured is None else measured
-        return reposition.step(g, sch, spec.control_dt_s, g.rotation_step_rad, ph, centres, obj, quat, mem, jnp.full(4, touching),
+        return reposition.step(g, sch, spec.control_dt_s, g.rotation_step_rad, ph, centres, obj, quat, mem,
+                               jnp.full(4, touching),
                                measured)
 
     th = g.rotation_step_rad

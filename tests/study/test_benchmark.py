@@ -51,7 +51,8 @@ def test_the_shipped_benchmark_draws_what_its_header_says():
     keys = {a.key: a for a in spec.randomize}
     assert set(keys["object.shape"].choices) == {"sphere", "ellipsoid", "capsule", "cylinder", "egg"}
     assert (keys["object.extent_m"].low, keys["object.extent_m"].high) == (0.03, 0.07)
-    assert keys["gait.rotation_step_rad"].signed and np.degrees(keys["gait.rotation_step_rad"].high) == pytest.approx(10)
+    step = keys["gait.rotation_step_rad"]
+    assert step.signed and np.degrees(step.high) == pytest.approx(10)
     assert (keys["gait.cycles"].low, keys["gait.cycles"].high) == (1, 6) and keys["gait.cycles"].integer
     assert spec.base == {} and spec.seed == 1  # the defaults, on the validation seed
     drawn = randomize.draw(spec.randomize, spec.seed, range(spec.episodes_per_point))

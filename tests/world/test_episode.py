@@ -137,5 +137,6 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
         assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
         assert (m["orientation_error_max_rad"] < 2 * ORIENTATION_BOUND_RAD).all()
     assert out[1]["meets_bounds"].all()
-    np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"], atol=ROTATION_TOL_RAD)
+    np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"],
+                               atol=ROTATION_TOL_RAD)
     np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), 2 * np.radians(5.0), atol=ROTATION_TOL_RAD)

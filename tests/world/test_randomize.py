@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 from mujoco import mjx
 from presets import TINY_BASE
+from scipy import stats
 
 from mjx_regrasp.config import ConfigError, load_config, merge_overrides
 from mjx_regrasp.study import sweep
@@ -45,7 +45,8 @@ def test_draws_come_from_the_episode_key_alone():
     ({"object.shape": {"low": 0, "high": 1}}, r"expected \{choices"),
     ({"object.shape": {"choices": ["sphere", "cube"]}}, "distinct choices from"),
     ({"gait.cycles": {"low": 1, "high": 6}}, "integer = true"),
-    ({"gait.rotation_step_rad": {"low": 0.01, "high": 0.6, "signed": True}}, "gait.rotation_step_rad: expected >= -0.5"),
+    ({"gait.rotation_step_rad": {"low": 0.01, "high": 0.6, "signed": True}},
+     "gait.rotation_step_rad: expected >= -0.5"),
     ({"sim.timestep_s": {"low": 0.001, "high": 0.002}}, "cannot be drawn per episode"),
     ({"object.aspect": {"low": 1.0, "high": 1.5}}, "need object.extent_m"),
     ({"object.scale": {"low": 0.9, "high": 1.1}, "object.extent_m": {"low": 0.03, "high": 0.05}}, "not both"),
