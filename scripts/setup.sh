@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Fresh-machine set-up: headless GL from Debian (for the scene picture), then a virtual
-# environment .venv/ with Python >= 3.12 and the package with its dev and warp extras in it
+# environment .venv/ with Python >= 3.12 and the package with its dev, warp, video and notebook extras in it
 # (editable). Safe to run again. PYTHON=/path/to/python3.12 picks the interpreter.
 #
 # Why 3.12: the newest JAX for Python 3.11 is 0.10.2, whose CPU LAPACK kernels deadlock
@@ -26,5 +26,5 @@ find_python() {
 }
 py=$(find_python) || { echo "setup: needs Python >= 3.12 (set PYTHON=...)" >&2; exit 1; }
 [ -x .venv/bin/python ] || "$py" -m venv .venv
-.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,warp,video]"
+.venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev,warp,video,notebook]"
 echo "setup: installed into .venv ($(.venv/bin/python --version)); activate it with: . .venv/bin/activate"

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -109,7 +110,7 @@ class BatchDriver:
         return self._no_pending[n]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
-            models: Sequence[mujoco.MjModel] | None = None):
+            models: Sequence[mujoco.MjModel] | None = None, timings: dict | None = None):
         """(final EpisodeState, log or None), both with a leading episode axis, as the MJX
         program gives. `params` has a leading episode axis; `models` (one per episode)
         replace the variants' MjModels (edited copies).
@@ -117,7 +118,9 @@ class BatchDriver:
         The controller runs in blocks of `block` episodes (the last padded with copies of the
         last episode), one compiled program of that shape whatever the batch: an episode's
         values depend on its config, seed and index alone, not on the batch, chunk or process
-        it runs in, nor on the episodes beside it (tests/study/test_sweep.py)."""
+        it runs in, nor on the episodes beside it (tests/study/test_sweep.py).
+
+        `timings` (a dict): the loop's wall seconds by stage are added to it (`STAGES`)."""
         ep, sc0 = self.ep, self.scenes[0]
         episodes = np.asarray(episodes)
         n = len(episodes)
@@ -141,9 +144,11 @@ class BatchDriver:
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
         shares = np.array_split(np.arange(n), min(self.nthread, n))
         log: list[list] = [[] for _ in blocks]
+        clock = _Clock(timings)
         with ThreadPoolExecutor(len(shares)) as pool:
             for t in range(ep.n_cycles):
                 targets, fixed = np.concatenate([np.asarray(z) for z in zs]), int(t < ep.schedule.fixed)
+                clock("targets")
 
                 def physics(idx, targets=targets, fixed=fixed):
                     for i in idx:
@@ -154,10 +159,16 @@ class BatchDriver:
                             mujoco.mj_step(m, d)
 
                 list(pool.map(physics, shares))
-                for b, (p, v) in enumerate(zip(block_params, views())):
+                clock("physics")
+                block_views = views()
+                clock("views")
+                for b, (p, v) in enumerate(zip(block_params, block_views)):
                     states[b], row, pendings[b], zs[b] = self._cycle(states[b], v, pendings[b], p, later)
                     if with_log and t % ep.log_every == ep.log_every - 1:
                         log[b].append(row)
+                clock("dispatch")
+        jax.block_until_ready(zs)
+        clock("targets")
         s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *states)
         if not with_log or not log[0]:
             return s, None
@@ -165,6 +176,25 @@ class BatchDriver:
         # minutes to compile
         stacked = [jax.tree.map(lambda *x: np.stack(x, axis=1), *rows) for rows in log]
         return s, jax.tree.map(lambda *x: np.concatenate(x)[:n], *stacked)
+
+
+# the stages of one control cycle of the loop, as `BatchDriver.run(timings=...)` counts them:
+# waiting for the controller's targets (its compute), the physics threads, reading the MjData
+# into the controller's arrays, and dispatching the next controller call
+STAGES = ("targets", "physics", "views", "dispatch")
+
+
+class _Clock:
+    """Adds the wall time since the last call to `timings[stage]` (nothing without a dict)."""
+
+    def __init__(self, timings: dict | None):
+        self.timings, self.t = timings, time.perf_counter()
+
+    def __call__(self, stage: str) -> None:
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.t
+            self.t = now
 
 
 def block_rows(n: int, block: int) -> list[np.ndarray]:

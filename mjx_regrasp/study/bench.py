@@ -111,7 +111,10 @@ def bench_mjx(cfg: Config, mode: str, batch: int, repeats: int = 1) -> dict:
         prog = runtime.program([cfg], runtime.padded_size(batch), with_log=mode == "logged")
         pb = params_mod.broadcast(p, batch)
         first, run = _timed(lambda: runtime.execute(prog, idx, pb, [0] * batch), repeats)
-        return _row(mode, cfg.sim.impl, batch, cfg, prog.episode, first, run)
+        row = _row(mode, cfg.sim.impl, batch, cfg, prog.episode, first, run)
+        if cfg.sim.impl == "mujoco":
+            row["split_s"] = mujoco_split(prog, idx, pb)
+        return row
     if cfg.sim.impl == "mujoco":
         raise ConfigError(f"bench: mode {mode!r} needs an MJX impl (jax or warp); C MuJoCo's open loop is "
                           "mode mujoco_rollout, its closed loop mode closed_loop")
@@ -128,6 +131,14 @@ def bench_mjx(cfg: Config, mode: str, batch: int, repeats: int = 1) -> dict:
     else:
         raise ConfigError(f"bench: mode {mode!r} is not an MJX mode {MJX_MODES}")
     return _row(mode, cfg.sim.impl, batch, cfg, ep, first, run)
+
+
+def mujoco_split(prog, episodes, params) -> dict[str, float]:
+    """One more run of C MuJoCo's closed loop, its wall seconds by stage of the control cycle
+    (c_mujoco.STAGES: the controller's compute, physics threads, reading the states, dispatch)."""
+    timings: dict[str, float] = {}
+    prog.driver.run(episodes, params, [0] * len(episodes), prog.with_log, timings=timings)
+    return {k: timings.get(k, 0.0) for k in c_mujoco.STAGES}
 
 
 def bench_mujoco_rollout(cfg: Config, batch: int, repeats: int = 1, nthread: int | None = None) -> dict:
@@ -223,28 +234,37 @@ def format_row(r: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    """The rows, then closed_loop as a share of ceiling at every (impl, batch) with both."""
+    """The rows, then closed_loop as a share of its ceiling at every (impl, batch) with both (C
+    MuJoCo's: mujoco.rollout), with C MuJoCo's loop time by stage."""
     head = (f"{'mode':15s} {'impl':7s} {'batch':>7s} {'steps/s':>14s} {'episodes/s':>12s} {'compile_s':>9s} "
             f"{'peak MiB':>10s}")
     lines = [head] + [format_row(r) for r in rows]
     by = {(r["mode"], r["impl"], r["batch"]): r for r in rows if "skipped" not in r}
     shares = []
     for (mode, impl, b), r in sorted(by.items()):
-        ceil = by.get(("ceiling", impl, b))
-        if mode == "closed_loop" and ceil:
-            shares.append(f"  {impl:5s} batch {b:6d}: closed loop {r['steps_per_s'] / ceil['steps_per_s']:6.1%} "
-                          f"of the ceiling")
-            ctl = by.get(("controller", impl, b))
-            if ctl:
-                # one control cycle of one episode, amortised over the batch
-                per = {k: 1e6 * r["substeps"] / by[(k, impl, b)]["steps_per_s"]
-                       for k in ("ceiling", "controller", "closed_loop")}
-                shares[-1] += (f"; per control cycle and episode: physics {per['ceiling']:.2f} us, "
-                               f"sensors+controller alone {per['controller']:.2f} us, "
-                               f"closed loop {per['closed_loop']:.2f} us")
-            logged = by.get(("logged", impl, b))
-            if logged:
-                shares[-1] += f"; with the log {logged['steps_per_s'] / r['steps_per_s']:.1%} of the closed loop"
+        if mode != "closed_loop":
+            continue
+        ceil = by.get(("mujoco_rollout", "mujoco", b) if impl == "mujoco" else ("ceiling", impl, b))
+        split = r.get("split_s")
+        if not ceil and not split:
+            continue
+        of = ("of mujoco.rollout's open loop" if impl == "mujoco" else "of the ceiling") if ceil else ""
+        shares.append(f"  {impl:5s} batch {b:6d}: closed loop "
+                      + (f"{r['steps_per_s'] / ceil['steps_per_s']:6.1%} {of}" if ceil else ""))
+        ctl = by.get(("controller", impl, b))
+        if ceil and ctl:
+            # one control cycle of one episode, amortised over the batch
+            per = {k: 1e6 * r["substeps"] / by[(k, impl, b)]["steps_per_s"]
+                   for k in ("ceiling", "controller", "closed_loop")}
+            shares[-1] += (f"; per control cycle and episode: physics {per['ceiling']:.2f} us, "
+                           f"sensors+controller alone {per['controller']:.2f} us, "
+                           f"closed loop {per['closed_loop']:.2f} us")
+        if split:
+            total = sum(split.values())
+            shares[-1] += "; loop time by stage: " + ", ".join(f"{k} {v / total:.0%}" for k, v in split.items())
+        logged = by.get(("logged", impl, b))
+        if logged:
+            shares[-1] += f"; with the log {logged['steps_per_s'] / r['steps_per_s']:.1%} of the closed loop"
     if shares:
         lines += ["", "shares:"] + shares
     return "\n".join(lines)

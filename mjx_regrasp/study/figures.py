@@ -13,6 +13,7 @@ matplotlib.use("Agg")  # headless: figures are files
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
 
 from mjx_regrasp.config import FINGERS, Config  # noqa: E402
 from mjx_regrasp.controller import gait  # noqa: E402
@@ -47,7 +48,8 @@ def window_errors(log, cfg, t0: int, t1: int):
 
 
 def fig5(log, cfg: Config, path: Path, m: dict):
-    """Relax R, then rotate with T, F, M: forces planned vs measured; pose vs target."""
+    """The first finger visit (the paper's: relax R, then rotate with T, F, M): forces planned
+    vs measured; pose vs target."""
     s = gait.schedule(controller_spec(cfg))
     t_end = s.fixed + s.settle + s.relax + s.move
     sel = log["t"][0] < t_end
@@ -83,7 +85,10 @@ def fig5(log, cfg: Config, path: Path, m: dict):
     pe, oe = window_errors(log, cfg, s.fixed + s.settle, t_end)
     ok = ~m["dropped"]
     frac = float(((pe < cfg.episode.position_bound_m) & (oe < cfg.episode.orientation_bound_rad) & ok).mean())
-    fig.suptitle(f"Fig. 5: relax R, rotate {math.degrees(cfg.gait.rotation_step_rad):.0f} deg with T, F, M "
+    first = FINGERS[s.order[0]]  # the paper's gait relaxes R first; the default gait, T
+    others = ", ".join(FINGER_LABEL[f][0] for f in FINGERS if f != first)
+    fig.suptitle(f"Fig. 5: relax {FINGER_LABEL[first][0]}, rotate {math.degrees(cfg.gait.rotation_step_rad):.0f} deg "
+                 f"with {others} "
                  f"(episode 0 of {len(ok)})\nrelax + rotate: {frac:.0%} of episodes within 0.1 cm and 0.01 rad; "
                  f"worst {pe.max() * 1e3:.2f} mm, {oe.max():.4f} rad")
     fig.tight_layout()
@@ -154,6 +159,58 @@ def fig7(log, cfg: Config, path: Path):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _rotation_about_x_rad(quats: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Rotation (rad) about the object's own x axis from q0 to each of quats (w x y z), unwrapped."""
+    xyzw = lambda q: np.roll(np.asarray(q, float), -1, axis=-1)  # noqa: E731  (scipy's order)
+    rel = Rotation.from_quat(xyzw(q0)).inv() * Rotation.from_quat(xyzw(quats))
+    return np.unwrap(rel.as_rotvec()[:, 0])
+
+
+def estimator_trace(log, cfg: Config, path: Path, episode: int = 0, title: str = "") -> Path:
+    """One episode's object pose: the truth, the estimator's belief and the vision frames as
+    they were delivered (noisy, late, biased), and the errors of belief and vision against the
+    state the cycle began from (the logged estimate_* and vision_* errors)."""
+    t = _time_s(log, cfg)
+    fresh = log["vision_fresh"][episode].astype(bool)
+    p0, q0 = log["object_pos_m"][episode, 0], log["object_quat"][episode, 0]
+    fig, axes = plt.subplots(2, 3, figsize=(15, 6.5), sharex=True)
+    for k, axis in enumerate("xyz"):
+        ax = axes[0, k]
+        _shade_phases(ax, log, cfg, episode)
+        ax.plot(t[fresh], 1e3 * (log["vision_pos_m"][episode, fresh, k] - p0[k]), ".", ms=3, color="tab:orange",
+                label="vision frames")
+        ax.plot(t, 1e3 * (log["believed_pos_m"][episode, :, k] - p0[k]), "-", color="tab:blue", lw=1.2, label="belief")
+        ax.plot(t, 1e3 * (log["object_pos_m"][episode, :, k] - p0[k]), "k-", lw=1, label="truth")
+        ax.set_title(f"object {axis} since the start [mm], palm frame", fontsize=10)
+    axes[0, 0].legend(fontsize=7)
+    ax = axes[1, 0]
+    _shade_phases(ax, log, cfg, episode)
+    for key, label, colour in (("vision_quat", "vision frames", "tab:orange"), ("believed_quat", "belief", "tab:blue"),
+                               ("object_quat", "truth", "k")):
+        rot = np.degrees(_rotation_about_x_rad(log[key][episode], q0))
+        style = dict(ls="", marker=".", ms=3) if key == "vision_quat" else dict(lw=1)
+        ax.plot(t[fresh] if key == "vision_quat" else t, rot[fresh] if key == "vision_quat" else rot, color=colour,
+                label=label, **style)
+    ax.plot(t, np.degrees(log["target_rotation_rad"][episode]), "g--", lw=0.8, label="target")
+    ax.set_title("rotation about the object's x axis [deg]", fontsize=10)
+    ax.legend(fontsize=7)
+    for ax, (unit, scale, est, vis) in zip(axes[1, 1:], (
+            ("position error [mm]", 1e3, "estimate_pos_error_m", "vision_pos_error_m"),
+            ("orientation error [deg]", math.degrees(1.0), "estimate_rot_error_rad", "vision_rot_error_rad"))):
+        _shade_phases(ax, log, cfg, episode)
+        ax.plot(t, scale * log[vis][episode], color="tab:orange", lw=0.8, label="vision")
+        ax.plot(t, scale * log[est][episode], color="tab:blue", lw=1.2, label="belief")
+        ax.set_title(unit + " against the truth", fontsize=10)
+        ax.legend(fontsize=7)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title or f"episode {episode}: the estimator's belief, the vision frames and the truth")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
 
 
 # ----------------------------------------------------------------- sweeps

@@ -67,6 +67,12 @@ class LogRow(NamedTuple):
     measured_force_n: jax.Array  # (4,) noisy reading
     true_force_n: jax.Array  # (4,)
     object_pos_m: jax.Array  # (3,) true, palm frame
+    object_quat: jax.Array  # (4,) true, palm frame
+    believed_pos_m: jax.Array  # (3,) the pose the controller used (the estimator's belief, or vision without it)
+    believed_quat: jax.Array  # (4,)
+    vision_pos_m: jax.Array  # (3,) the latest delivered vision frame (noisy, late, biased)
+    vision_quat: jax.Array  # (4,)
+    vision_fresh: jax.Array  # () a new frame arrived this cycle
     target_pos_m: jax.Array  # (3,)
     rotation_rad: jax.Array  # true rotation about the object's x axis since the start
     target_rotation_rad: jax.Array
@@ -80,6 +86,8 @@ class LogRow(NamedTuple):
     orientation_error_rad: jax.Array  # angle of q_target^-1 q
     estimate_pos_error_m: jax.Array  # true vs believed object position
     estimate_rot_error_rad: jax.Array
+    vision_pos_error_m: jax.Array  # true vs the latest vision frame (what the estimate improves on)
+    vision_rot_error_rad: jax.Array
     stability_branch: jax.Array  # the objective followed phi_s
     odom_scale: jax.Array  # (3,) the estimator's creep factors k, per palm axis
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in this cycle, palm frame
@@ -143,13 +151,13 @@ class Episode:
 
     def finish(self, s: EpisodeState, d, dec: Decision):
         """Score the new physics state `d` and log it (ground truth, never seen by the controller)."""
-        truth = self._truth(s, d, dec.info)  # once per cycle, shared by scoring and logging
+        truth = self._truth(s, d, dec.info, dec.obs)  # once per cycle, shared by scoring and logging
         cycle = scoring.cycle(s.score, s.t, d.qpos, dec.info, truth, self.schedule, self.cfg.episode)
         score = scoring.update(s.score, cycle, s.t < self.schedule.fixed)
         row = self._log_row(s, dec.obs, dec.info, truth, d)
         return s._replace(data=d, ctrl=dec.ctrl, sensors=dec.sensors, score=score, t=s.t + 1), row
 
-    def _truth(self, s: EpisodeState, d, info: ControlInfo) -> scoring.Truth:
+    def _truth(self, s: EpisodeState, d, info: ControlInfo, obs: Observation) -> scoring.Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
         found, force, cpos, _ = true_contacts(self.scene, d)
         welded = s.t < self.schedule.fixed  # this cycle's physics ran with the weld on
@@ -160,24 +168,28 @@ class Episode:
         # it, and the turn since it is this cycle's step of the unwrapped rotation
         pos_seen, quat_seen = scene_mod.object_pose_palm(self.scene, s.data)
         est_pos_err, est_rot_err = estimation.pose_error(pos_seen, quat_seen, info.object_pos_m, info.object_quat)
+        vis_pos_err, vis_rot_err = estimation.pose_error(pos_seen, quat_seen, obs.object_pos_m, obs.object_quat)
         return scoring.Truth(
             pos=pos, quat=quat, found=found, force=force, contact=cpos,
             pos_err=jnp.linalg.norm(pos - ref_pos),
             ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
             rotation_step=rotation_about_x(quat_seen, quat), target_pos=ref_pos, target_quat=target_quat,
-            est_pos_err=est_pos_err, est_rot_err=est_rot_err,
+            est_pos_err=est_pos_err, est_rot_err=est_rot_err, vision_pos_err=vis_pos_err, vision_rot_err=vis_rot_err,
         )
 
     def _log_row(self, s: EpisodeState, obs: Observation, info: ControlInfo, tr: scoring.Truth, d) -> LogRow:
         contact_obj = (tr.contact - tr.pos) @ quat_to_mat(tr.quat)  # object frame: R^T (p - o)
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
-            measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos,
+            measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos, object_quat=tr.quat,
+            believed_pos_m=info.object_pos_m, believed_quat=info.object_quat, vision_pos_m=obs.object_pos_m,
+            vision_quat=obs.object_quat, vision_fresh=obs.vision_fresh,
             target_pos_m=tr.target_pos, rotation_rad=s.score.acc["rotation_achieved_rad"] + tr.rotation_step,
             target_rotation_rad=info.phase.rotation_rad, phi_m=info.phi_m, phi_s=info.phi_s,
             sigma_min=info.sigma_min, phi=info.phi, contact_obj_m=contact_obj, in_contact=tr.found,
             position_error_m=tr.pos_err, orientation_error_rad=tr.ori_err, estimate_pos_error_m=tr.est_pos_err,
-            estimate_rot_error_rad=tr.est_rot_err, stability_branch=info.stability_branch,
+            estimate_rot_error_rad=tr.est_rot_err, vision_pos_error_m=tr.vision_pos_err,
+            vision_rot_error_rad=tr.vision_rot_err, stability_branch=info.stability_branch,
             odom_scale=info.odom_scale, odom_rotvec_rad=info.odom_rotvec_rad, target_quat=tr.target_quat,
             qpos=d.qpos if self.cfg.episode.log_qpos else jnp.zeros(0, d.qpos.dtype),
         )

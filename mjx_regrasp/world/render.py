@@ -1,6 +1,7 @@
 """Headless pictures and videos of the scene (MuJoCo's renderer via EGL or OSMesa).
 
-`render_scene`: the initial grasp of any object to a PNG. `replay`: one episode of a run made
+`render_scene` (`scene_image`: the array): the initial grasp of any object to a PNG. `replay`
+(`episode_frames`: the frames, for a log in memory): one episode of a run made
 with `episode.log_qpos = true` (`mjx-regrasp episode ... --set episode.log_qpos=true` writes
 log.npz beside metrics.json), drawn from the logged physics state at the log rate, with the
 true contact points (red) and the target pose (a green frame; the object's own in colour) on
@@ -40,15 +41,20 @@ def _offscreen(m: mujoco.MjModel, width: int, height: int) -> None:
     m.vis.global_.offheight = max(m.vis.global_.offheight, height)
 
 
-def render_scene(cfg: Config, out: Path, width: int = 960, height: int = 720, camera: str = "overview") -> Path:
-    """Render the initial grasp (C MuJoCo state) to a PNG; returns the path."""
+def scene_image(cfg: Config, width: int = 960, height: int = 720, camera: str = "overview") -> np.ndarray:
+    """The initial grasp (C MuJoCo state) as an RGB array (height, width, 3): for notebooks."""
     sc = scene.make_scene(cfg)
     d = scene.mj_reset(sc)
     m = sc.mj_model
     _offscreen(m, width, height)
     with mujoco.Renderer(m, height=height, width=width) as r:
         r.update_scene(d, camera=camera)
-        pixels = r.render()
+        return r.render().copy()
+
+
+def render_scene(cfg: Config, out: Path, width: int = 960, height: int = 720, camera: str = "overview") -> Path:
+    """Render the initial grasp to a PNG; returns the path."""
+    pixels = scene_image(cfg, width, height, camera)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     image.imsave(out, pixels)
@@ -101,14 +107,25 @@ def replay(run_dir: Path, episode: int, out: Path, width: int = 640, height: int
         raise ConfigError(f"replay: {metrics_path} does not exist (a folder of `mjx-regrasp episode`)")
     if not log_path.is_file():
         raise ConfigError(f"replay: {log_path} does not exist; run the episodes with --set episode.log_qpos=true")
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ConfigError(f"replay: --out {out}: expected a .mp4 or .gif file name")
     cfg = config_from_dict(json.loads(metrics_path.read_text())["config"])
-    cfg = config_from_dict(to_dict(cfg), ["sim.impl=mujoco"])  # the C MuJoCo model alone is drawn
-    log = np.load(log_path)
+    frames, fps = episode_frames(cfg, dict(np.load(log_path)), episode, width, height, camera)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return write_video(frames, out, fps), len(frames)
+
+
+def episode_frames(cfg: Config, log: dict, episode: int, width: int = 640, height: int = 480,
+                   camera: str = "overview") -> tuple[list[np.ndarray], float]:
+    """(RGB frames, frames per second) of episode `episode` of a log with qpos (run_batch's
+    log of a run with episode.log_qpos = true, or a log.npz), drawn from the logged physics
+    state at the log rate, the true contacts and the target frame on top."""
+    if np.asarray(log["qpos"]).shape[-1] == 0:
+        raise ConfigError("replay: the log has no qpos; run with episode.log_qpos = true")
     n_ep = log["qpos"].shape[0]
     if not 0 <= episode < n_ep:
         raise ConfigError(f"replay: --episode {episode} is not in the run (0..{n_ep - 1})")
-    if out.suffix.lower() not in (".mp4", ".gif"):
-        raise ConfigError(f"replay: --out {out}: expected a .mp4 or .gif file name")
+    cfg = config_from_dict(to_dict(cfg), ["sim.impl=mujoco"])  # the C MuJoCo model alone is drawn
     sc = scene.make_scene(cfg)
     m = sc.mj_model
     d = mujoco.MjData(m)
@@ -133,12 +150,11 @@ def replay(run_dir: Path, episode: int, out: Path, width: int = 640, height: int
             _add_frame(scn, target_pos, target_rot, 0.9, tint=np.array([0.1, 0.8, 0.1]))
             _add_frame(scn, obj_pos, obj_rot, 0.9)
             frames.append(r.render().copy())
-    fps = 1.0 / (cfg.episode.log_every * cfg.sim.control_dt_s)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return _write_video(frames, out, fps), len(frames)
+    return frames, 1.0 / (cfg.episode.log_every * cfg.sim.control_dt_s)
 
 
-def _write_video(frames: list[np.ndarray], out: Path, fps: float) -> Path:
+def write_video(frames: list[np.ndarray], out: Path, fps: float) -> Path:
+    """frames to an mp4 (the [video] extra) or a GIF (where that is missing or `out` asks)."""
     if out.suffix.lower() == ".mp4":
         if iio is not None:
             iio.imwrite(out, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1)

@@ -43,6 +43,8 @@ class Truth(NamedTuple):
     target_quat: jax.Array
     est_pos_err: jax.Array
     est_rot_err: jax.Array
+    vision_pos_err: jax.Array  # the latest vision frame against the same state as the estimate
+    vision_rot_err: jax.Array
 
 
 class Cycle(NamedTuple):

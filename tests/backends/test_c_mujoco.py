@@ -14,12 +14,12 @@ from mjx_regrasp.world.episode import Episode, metrics
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
-MULTI_CYCLES = 5  # 20 finger visits x 5 deg = 100 deg (the stretch goal: >= 90 deg)
+MULTI_CYCLES, STEP_DEG = 3, 8.0  # 12 finger visits x 8 deg = 96 deg (the stretch goal: >= 90 deg)
 
 
-# of each actuator's range, final servo targets vs the initial grasp: the episode ends with
-# the thumb's visit, three steps after the ring finger's return (measured 0.23 on the ring
-# abduction); riding round with the object instead takes actuators to their limits (1.0)
+# of each actuator's range, final servo targets vs the initial grasp (measured 0.10 in the
+# default regrasp gait, 0.23 in the paper's order with RETURN); riding round with the object
+# instead takes actuators to their limits (1.0)
 POSTURE_DRIFT_MAX = 0.3
 
 
@@ -28,11 +28,13 @@ LIMIT_MARGIN_MIN = 0.05  # of each actuator's range, from either limit, at the e
 
 def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     """Beyond the paper (gait.reposition): in each visit the relaxed finger lifts off and
-    returns to its contact direction at release, so over five gait cycles the fingers stay
-    in their workspace while the sphere turns 100 deg. C MuJoCo, one episode, the paper's
-    noise. (Without it the same episode drops after 6 regrasps at ~34 deg: the fingers ride
-    round with the object.)"""
-    cfg = load_config(overrides=["sim.impl=mujoco", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true"])
+    returns to its contact direction at release, so over three gait cycles of 8 deg steps the
+    fingers stay in their workspace while the sphere turns 96 deg (measured: 0.26 mm, 0.0083
+    rad, the least margin 0.10 of a range). C MuJoCo, one episode, the paper's noise. (Without
+    it the paper's gait drops after 6 regrasps at ~34 deg: the fingers ride round with the
+    object.)"""
+    cfg = load_config(overrides=["sim.impl=mujoco", f"gait.cycles={MULTI_CYCLES}", "gait.reposition=true",
+                                 f"gait.rotation_step_rad={np.radians(STEP_DEG)}"])
     sc = scene_mod.make_scene(cfg)
     final, _ = c_mujoco.run_episode(Episode(sc, cfg), 0, params_mod.from_config(cfg), block=1)
     m = metrics(final, cfg)

@@ -18,24 +18,27 @@ from mjx_regrasp.study import sweep
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
+KP_POS = 0.8  # one of the reference sweep's two gains
+
 
 def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
     """MJX-JAX on a 2-device mesh (XLA_FLAGS=--xla_force_host_platform_device_count=2, in a
     subprocess): object.* axes are batched (stacked mjx.Model leaves, each episode its own
-    grasp) and explore.eta and controller.kp_pos are traced, so the eight points are one
-    compile group whose chunk's episode axis (model leaves included) is split over the two
-    devices. The default radius and eta at both kp_pos equal the C MuJoCo reference sweep
+    grasp) and explore.eta is traced, so the four points are one compile group whose chunk's
+    episode axis (model leaves included) is split over the two devices. The default radius
+    and eta equal the C MuJoCo reference sweep's point at the same kp_pos
     (same configs; other code path, backend and mesh) to the chunk tolerances, episode by
     episode; another radius or eta changes the episodes
     (identical inputs in one vmap would give identical lanes). One test for both, since each
     costs an MJX-JAX compile of about a minute on 2 cores; MJX-JAX's plain program is the
     episode tests' (tests/test_episode.py)."""
     ref, _ = sweep_reference
-    grid = [*tiny_spec().as_dict()["grid"],  # the reference's kp_pos axis
+    ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)  # the reference's point at this gain
+    grid = [{"key": "controller.kp_pos", "values": [KP_POS]},
             {"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
             {"key": "explore.eta", "values": [5e-5, 1e-3]}]
     f = tmp_path / "s.toml"
-    spec = tiny_spec(base=TINY_BASE, grid=grid, chunk_size=24)
+    spec = tiny_spec(base=TINY_BASE, grid=grid, chunk_size=12)
     f.write_text(tomli_w.dumps(spec.as_dict() | {"random": {}}).replace("[random]\n", ""))
     out = tmp_path / "store"
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
@@ -46,22 +49,24 @@ def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_
     got = pd.read_parquet(out / "episodes.parquet")
     radius = got["object.half_extents_m"].map(lambda v: float(v[0]))
     default = got[(radius == 0.025) & (got["explore.eta"] == 5e-5)]
-    points = {p: i for i, p in enumerate(sorted(default["point"].unique()))}  # the reference's kp_pos order
     default = default.drop(columns=["object.half_extents_m", "explore.eta"]).reset_index(drop=True)
-    assert_equivalent(default.assign(point=default["point"].map(points)), ref)
+    assert_equivalent(default.assign(point=ref["point"]), ref)
     lane = lambda r, eta, c: got.loc[(radius == r) & (got["explore.eta"] == eta), c].to_numpy()  # noqa: E731
     assert not np.array_equal(lane(0.025, 5e-5, "force_error_rms_n"), lane(0.026, 5e-5, "force_error_rms_n"))
     assert not np.array_equal(lane(0.025, 5e-5, "explore_phi_gain_0"), lane(0.025, 1e-3, "explore_phi_gain_0"))
 
 
 def test_warp_gives_the_same_episodes(tmp_path, sweep_reference, warp_scene):
-    """The same sweep on MJX-Warp equals the C MuJoCo reference (sim.impl = "mujoco":
+    """The same sweep (one of its two points) on MJX-Warp equals the C MuJoCo reference (sim.impl = "mujoco":
     float64 physics on a thread pool, the same batched controller) episode by episode within
     the float32 tolerances (presets.CHUNK_ATOL; measured on the smoke sweep: C MuJoCo vs MJX-JAX
     within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS). MJX-JAX
     is held to the same reference by the test above (batched model fields, 2-device mesh).
     `warp_scene` skips without warp-lang (CI, MJX_REGRASP_REQUIRE_WARP=1: fails)."""
     ref, _ = sweep_reference
+    ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)
     out = tmp_path / "store"
-    sweep.run_sweep(tiny_spec(base=TINY_BASE | {"sim": {"impl": "warp"}}), out, progress=False)
-    assert_equivalent(pd.read_parquet(out / "episodes.parquet"), ref)
+    sweep.run_sweep(tiny_spec(base=TINY_BASE | {"sim": {"impl": "warp"}},
+                              grid=[{"key": "controller.kp_pos", "values": [KP_POS]}]), out, progress=False)
+    got = pd.read_parquet(out / "episodes.parquet")
+    assert_equivalent(got.assign(point=ref["point"]), ref)

@@ -6,6 +6,7 @@ import json
 import pytest
 from presets import TINY
 
+from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import ConfigError, load_config
 from mjx_regrasp.study import bench
 from mjx_regrasp.study.cli import main
@@ -42,6 +43,9 @@ def test_every_mode_writes_a_row_with_the_promised_fields(rows):
         assert ROW_KEYS <= set(r) and r["steps_per_s"] > 0 and r["batch"] == 2
         assert r["steps_per_s"] == pytest.approx(r["episodes_per_s"] * r["cycles"] * r["substeps"])
     assert "skipped: needs an MJX impl" in bench.table(rows)
+    split = rows[1]["split_s"]  # C MuJoCo's closed loop: its loop time by stage of the cycle
+    assert tuple(split) == c_mujoco.STAGES and min(split.values()) >= 0 and sum(split.values()) > 0
+    assert "of mujoco.rollout's open loop" in bench.table(rows) and "loop time by stage: targets" in bench.table(rows)
 
 
 def test_modes_that_need_mjx_are_named_on_c_mujoco():

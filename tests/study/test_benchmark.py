@@ -1,7 +1,8 @@
 """The benchmark (study/benchmark.py, sweeps/benchmark.toml): its report on a known table
 (counts and Wilson intervals per stratum; no-grasp episodes counted apart from held), and
-a tiny run end to end on C MuJoCo: episodes of different shapes, steps, cycles and latencies
-in one store, every drawn value with its row, one episode re-run exactly from the store."""
+a tiny run end to end on C MuJoCo: episodes of different shapes, steps and cycles (a drawn
+static value: its own compile group) in one store, every drawn value with its row, one
+episode re-run exactly from the store."""
 
 import json
 
@@ -87,7 +88,6 @@ max_cycles = 20
 "gait.rotation_step_rad" = {{ low = 0.035, high = 0.09, signed = true }}
 "gait.cycles" = {{ low = 1, high = 2, integer = true }}
 "noise.object_pos_std_m" = {{ low = 0.0, high = 0.002 }}
-"noise.vision_latency_cycles" = {{ low = 0, high = 1, integer = true }}
 """
 
 
@@ -105,8 +105,8 @@ def test_a_tiny_benchmark_runs_reports_and_reruns_an_episode_exactly(tmp_path, c
     for j, a in enumerate(spec.randomize):  # every drawn value with its row
         assert list(e[f"randomize.{a.key}"]) == list(drawn[:, j]), a.key
     manifest = json.loads((out / "manifest.json").read_text())
-    groups = {(c, lat) for c, lat in zip(drawn[:, 5], drawn[:, 7])}
-    assert manifest["compile_groups"] == len(groups)  # C MuJoCo: every shape in one program per group
+    cycles = drawn[:, [a.key for a in spec.randomize].index("gait.cycles")]
+    assert manifest["compile_groups"] == len(set(cycles)) == 2  # C MuJoCo: every shape in one program per group
     table = pd.read_csv(out / "strata.csv")
     assert table.loc[0, "n"] == 6 and (out / "strata.png").is_file()
     doc = json.loads((out / "benchmark.json").read_text())

@@ -12,6 +12,8 @@ from presets import TINY, tiny_spec
 from mjx_regrasp.config import ConfigError
 from mjx_regrasp.study import store, sweep
 from mjx_regrasp.study.cli import main
+from mjx_regrasp.world import scene
+from mjx_regrasp.world.grasp_synthesis import GraspError
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
@@ -45,12 +47,19 @@ def test_a_killed_runs_leftover_is_never_published(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ep", "ep.partial"]  # no staging folder left
 
 
-def test_an_object_without_a_grasp_leaves_nothing(tmp_path, capsys):
+def test_an_object_without_a_grasp_leaves_nothing(tmp_path, capsys, monkeypatch):
+    """The refusal's path through the CLI: exit 2, the reason, no folder. Grasp synthesis is
+    made to refuse at once (a real miss of the search, tests/world/test_grasp_synthesis.py,
+    takes 10-35 s on 2 cores)."""
+    def grasp_for(cfg, path=None):
+        raise GraspError(f"no contact pattern holds the {cfg.object.shape} (test)")
+
+    monkeypatch.setattr(scene, "grasp_for", grasp_for)
     out = tmp_path / "ep"
     args = ["episode", *TINY_C, "--set", "object.shape=cylinder", "--set", "object.half_extents_m=[0.03,0.03,0.03]",
             "--out", str(out)]
     assert main(args) == 2
-    assert "error:" in capsys.readouterr().err
+    assert "no contact pattern holds the cylinder (test)" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 

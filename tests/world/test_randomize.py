@@ -71,8 +71,11 @@ def test_mjx_and_c_mujoco_get_the_same_edits():
         np.testing.assert_allclose(np.asarray(getattr(via_mjx, field)), np.asarray(getattr(ref, field)), rtol=1e-6)
 
 
-@pytest.mark.parametrize("impl", ["mujoco", "jax"])
-def test_a_drawn_slippery_object_drops_and_the_draws_are_stored(tmp_path, impl):
+def test_a_drawn_slippery_object_drops_and_the_draws_are_stored(tmp_path):
+    """On C MuJoCo, each episode's edited MjModel; MJX's edit of the same fields is checked
+    against it above (test_mjx_and_c_mujoco_get_the_same_edits), and MJX's episodes with
+    per-episode model fields against C MuJoCo in tests/backends/test_sweep_backends.py."""
+    impl = "mujoco"
     base = merge_overrides(TINY_BASE, [f"sim.impl='{impl}'"])
     spec = parse_sweep({"name": "r", "base": base, "episodes_per_point": 2, "seed": 0, "chunk_size": 2,
                         "grid": [{"key": "controller.kp_pos", "values": [0.5]}],

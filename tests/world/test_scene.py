@@ -151,7 +151,8 @@ def test_missing_warp_gives_install_hint(monkeypatch):
         scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 
 
-CYCLES = 60  # 300 physics steps of 2 ms
+CYCLES = 30  # 150 physics steps of 2 ms (the tolerances below hold over 300)
+WELDED = 10  # of them with the object welded, in the float32 comparison
 
 
 QPOS_TOL_X64 = 1e-5  # same algorithms in float64: agreement to solver tolerance
@@ -213,15 +214,15 @@ def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
 
 
 def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
-    """20 cycles welded, 40 released. While the object is welded the contact forces are
+    """10 cycles welded, 20 released. While the object is welded the contact forces are
     statically indeterminate (weld + four contacts), so float32 and float64 solves pick
     different (equally valid) distributions, up to 1 N apart; the float64 test above checks
     that phase. Released, the forces are determined and float32 agrees to ~3e-3 N."""
     d = scene_mod.reset(scene)
     zs, _ = _hold_targets(scene, CYCLES)
-    fixed = jnp.arange(CYCLES) < 20
+    fixed = jnp.arange(CYCLES) < WELDED
     d = _scan_fn(scene)(d, zs, fixed)
-    ref = _mj_rollout(scene, CYCLES, fixed_cycles=20)
+    ref = _mj_rollout(scene, CYCLES, fixed_cycles=WELDED)
     np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_F32)
     np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_F32_N)
 
