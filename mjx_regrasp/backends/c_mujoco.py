@@ -2,10 +2,11 @@
 `sim.impl = "mujoco"` for CPU users, and the cross-check of the MJX results.
 
 A batch of episodes keeps one MjData each; per control cycle the jitted, vmapped
-controller computes every episode's servo targets in one call, then a thread pool steps
-each episode's substeps in C (mj_step releases the GIL, so the threads run on all cores),
-then the next call scores the new states and computes the next targets. The controller
-sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
+controller computes the servo targets of a block of episodes in one call, then a thread pool
+steps each episode's substeps in C (mj_step releases the GIL, so the threads run on all
+cores), then the next call scores the new states and computes the next targets. Blocks take
+turns: while one block's controller runs, the threads step the next block's physics. The
+controller sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
 
 The loop program fuses one cycle's finish (scoring the state the last targets led to) with
 the next cycle's control: one dispatch per cycle, the controller compiled once. Its first
@@ -53,7 +54,17 @@ class MjView(NamedTuple):
     def stack(cls, ds: Sequence[mujoco.MjData]) -> MjView:
         """numpy arrays: the jitted controller takes them in at its boundary (a jnp.asarray
         per field cost a dispatch each, a third of a control cycle's time at batch 1)."""
-        return cls(*(np.stack([getattr(d, f) for d in ds]) for f in cls._fields))
+        return cls.stack_fields(cls.fields_of(ds))
+
+    @classmethod
+    def fields_of(cls, ds: Sequence[mujoco.MjData]) -> tuple[list[np.ndarray], ...]:
+        """Each field's numpy view of every MjData (views of MuJoCo's own buffers, valid as
+        long as the MjData: read once, not per cycle)."""
+        return tuple([getattr(d, f) for d in ds] for f in cls._fields)
+
+    @classmethod
+    def stack_fields(cls, fields: tuple[list[np.ndarray], ...]) -> MjView:
+        return cls(*(np.stack(views) for views in fields))
 
 
 def _strong(tree):
@@ -130,43 +141,46 @@ class BatchDriver:
         ctrl0 = np.stack([v.ctrl0 for v in variants])
         params = jax.tree.map(np.asarray, params)
         blocks = block_rows(n, self.block)
-        block_params = [jax.tree.map(lambda a, idx=idx: a[idx], params) for idx in blocks]
-
-        def views():
-            return [MjView.stack([datas[i] for i in idx]) for idx in blocks]
+        # on the device once (numpy leaves were converted at every call: a sixth of the loop)
+        block_params = [jax.device_put(jax.tree.map(lambda a, idx=idx: a[idx], params)) for idx in blocks]
+        block_fields = [MjView.fields_of([datas[i] for i in idx]) for idx in blocks]
 
         states, pendings, zs = [], [], []
-        for idx, p, v in zip(blocks, block_params, views()):
+        for idx, p, fields in zip(blocks, block_params, block_fields):
+            v = MjView.stack_fields(fields)
             s = self._init(v, jnp.asarray(episodes[idx]), p, jnp.asarray(ctrl0[idx]))
             s, _, pending, z = self._cycle(s, v, self._placeholders(s, p), p, np.asarray(True))
             states.append(s), pendings.append(pending), zs.append(z)
         later = np.asarray(False)
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
-        shares = np.array_split(np.arange(n), min(self.nthread, n))
         log: list[list] = [[] for _ in blocks]
         clock = _Clock(timings)
-        with ThreadPoolExecutor(len(shares)) as pool:
+        # block by block: while the controller computes one block's next targets (dispatched,
+        # not awaited), the threads step the next block's physics
+        shares = [np.array_split(np.unique(idx), min(self.nthread, len(np.unique(idx)))) for idx in blocks]
+        with ThreadPoolExecutor(self.nthread) as pool:
             for t in range(ep.n_cycles):
-                targets, fixed = np.concatenate([np.asarray(z) for z in zs]), int(t < ep.schedule.fixed)
-                clock("targets")
+                fixed = int(t < ep.schedule.fixed)
+                for b, p in enumerate(block_params):
+                    targets = np.asarray(zs[b])  # row k: episode blocks[b][k]
+                    clock("targets")
 
-                def physics(idx, targets=targets, fixed=fixed):
-                    for i in idx:
-                        d, m = datas[i], models[i]
-                        d.ctrl[act] = targets[i]
-                        d.eq_active[weld] = fixed
-                        for _ in range(substeps):
-                            mujoco.mj_step(m, d)
+                    def physics(ids, targets=targets, first=b * self.block, fixed=fixed):
+                        for i in ids:
+                            d, m = datas[i], models[i]
+                            d.ctrl[act] = targets[i - first]
+                            d.eq_active[weld] = fixed
+                            for _ in range(substeps):
+                                mujoco.mj_step(m, d)
 
-                list(pool.map(physics, shares))
-                clock("physics")
-                block_views = views()
-                clock("views")
-                for b, (p, v) in enumerate(zip(block_params, block_views)):
+                    list(pool.map(physics, shares[b]))
+                    clock("physics")
+                    v = MjView.stack_fields(block_fields[b])
+                    clock("views")
                     states[b], row, pendings[b], zs[b] = self._cycle(states[b], v, pendings[b], p, later)
+                    clock("dispatch")
                     if with_log and t % ep.log_every == ep.log_every - 1:
                         log[b].append(row)
-                clock("dispatch")
         jax.block_until_ready(zs)
         clock("targets")
         s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *states)

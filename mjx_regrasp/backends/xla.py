@@ -17,12 +17,12 @@ def enable_compilation_cache() -> None:
     """JAX's persistent cache (MJX_REGRASP_JAX_CACHE, default ~/.cache/mjx_regrasp/jax):
     a second run skips the slow CPU compiles. Every compile is kept: the grasp synthesis's IK
     programs (0.2-0.9 s each, about 3 s together on a 2-core CPU) fall under JAX's default
-    1 s threshold. In a run of several processes each has its own folder under it: with one
-    shared folder a process loaded the collective its peer had compiled and cached, and both
-    waited in it for ever (a second two-process sweep on one host)."""
+    1 s threshold. Not in a run of several processes: there a process that loaded a cached
+    executable with collectives waited for ever in its first one (a two-process sweep on one
+    host, with a shared folder and with one folder a process alike), so each compiles afresh."""
+    if jax.process_count() > 1:
+        return
     path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
-    if jax.process_count() > 1:  # one cache a process: a peer's cached collective hung the run
-        path = str(Path(path) / f"process-{jax.process_index()}-of-{jax.process_count()}")
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 

@@ -4,7 +4,7 @@ driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
 
 import numpy as np
 import pytest
-from presets import POSITION_BOUND_M
+from presets import POSITION_BOUND_M, TINY
 
 from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import load_config
@@ -46,3 +46,25 @@ def test_repositioning_gait_turns_the_sphere_past_90_deg_without_a_drop():
     z01 = (np.asarray(final.ctrl.local.z) - lo) / (hi - lo)
     assert np.abs(z01 - (sc.ctrl0 - lo) / (hi - lo)).max() < POSTURE_DRIFT_MAX
     assert np.minimum(z01, 1.0 - z01).min() > LIMIT_MARGIN_MIN
+
+
+def test_blocks_take_turns_and_each_episode_gets_its_own_values():
+    """Five episodes in controller blocks of two (three blocks, the last padded): while one
+    block's controller runs the threads step the next block's physics; every episode's values
+    are those it gets alone (its block padded with copies of it), bit for bit. The loop's
+    stages are timed when asked."""
+    cfg = load_config(overrides=[*TINY, "sim.impl=mujoco"])
+    sc = scene_mod.make_scene(cfg)
+    ep = Episode(sc, cfg)
+    driver = c_mujoco.BatchDriver(ep, [sc], nthread=2, block=2)
+    p = params_mod.broadcast(params_mod.from_config(cfg), 5)
+    timings = {}
+    together, _ = driver.run(np.arange(5), p, [0] * 5, timings=timings)
+    assert set(timings) == set(c_mujoco.STAGES) and all(v > 0 for v in timings.values())
+    m = metrics(together, cfg)
+    assert not m["dropped"].any()
+    one = params_mod.broadcast(params_mod.from_config(cfg), 1)
+    for e in (0, 3, 4):
+        alone, _ = driver.run(np.array([e]), one, [0])
+        for k, v in metrics(alone, cfg).items():
+            np.testing.assert_array_equal(v[0], m[k][e], err_msg=f"episode {e}: {k}")
