@@ -123,7 +123,11 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
            "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id"]
     procs = [subprocess.Popen(cmd + [str(i)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for i in range(2)]
-    logs = [p.communicate(timeout=600)[0] for p in procs]
+    try:
+        logs = [p.communicate(timeout=600)[0] for p in procs]
+    finally:  # a hung run is killed, not left behind
+        for p in procs:
+            p.kill()
     assert [p.returncode for p in procs] == [0, 0], logs[0][-1500:] + logs[1][-1500:]
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["processes"] == 2 and len(manifest["chunks_done"]) == manifest["chunks_total"]
