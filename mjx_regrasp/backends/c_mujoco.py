@@ -141,7 +141,7 @@ class BatchDriver:
         ctrl0 = np.stack([v.ctrl0 for v in variants])
         params = jax.tree.map(np.asarray, params)
         blocks = block_rows(n, self.block)
-        # on the device once (numpy leaves were converted at every call: a sixth of the loop)
+        # on the device once, not converted from numpy at every call
         block_params = [jax.device_put(jax.tree.map(lambda a, idx=idx: a[idx], params)) for idx in blocks]
         block_fields = [MjView.fields_of([datas[i] for i in idx]) for idx in blocks]
 
