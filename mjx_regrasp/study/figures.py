@@ -5,11 +5,13 @@ and 7 from episode logs, and a sweep store's metrics against every swept axis wi
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")  # headless: figures are files
+if "inline" not in os.environ.get("MPLBACKEND", ""):  # headless: figures are files (a Jupyter
+    matplotlib.use("Agg")  # kernel's inline backend is kept, so notebooks show their plots)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
