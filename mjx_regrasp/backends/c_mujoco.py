@@ -51,12 +51,6 @@ class MjView(NamedTuple):
         return cls(*(jnp.asarray(getattr(d, f)) for f in cls._fields))
 
     @classmethod
-    def stack(cls, ds: Sequence[mujoco.MjData]) -> MjView:
-        """numpy arrays: the jitted controller takes them in at its boundary (a jnp.asarray
-        per field cost a dispatch each, a third of a control cycle's time at batch 1)."""
-        return cls.stack_fields(cls.fields_of(ds))
-
-    @classmethod
     def fields_of(cls, ds: Sequence[mujoco.MjData]) -> tuple[list[np.ndarray], ...]:
         """Each field's numpy view of every MjData (views of MuJoCo's own buffers, valid as
         long as the MjData: read once, not per cycle)."""
@@ -64,6 +58,9 @@ class MjView(NamedTuple):
 
     @classmethod
     def stack_fields(cls, fields: tuple[list[np.ndarray], ...]) -> MjView:
+        """numpy arrays of `fields_of`'s views: the jitted controller takes them in at its
+        boundary (a jnp.asarray per field cost a dispatch each, a third of a control cycle's
+        time at batch 1)."""
         return cls(*(np.stack(views) for views in fields))
 
 
@@ -157,7 +154,7 @@ class BatchDriver:
         clock = _Clock(timings)
         # block by block: while the controller computes one block's next targets (dispatched,
         # not awaited), the threads step the next block's physics
-        shares = [np.array_split(np.unique(idx), min(self.nthread, len(np.unique(idx)))) for idx in blocks]
+        shares = [np.array_split(ids, min(self.nthread, len(ids))) for ids in map(np.unique, blocks)]
         with ThreadPoolExecutor(self.nthread) as pool:
             for t in range(ep.n_cycles):
                 fixed = int(t < ep.schedule.fixed)

@@ -61,10 +61,14 @@ def render_scene(cfg: Config, out: Path, width: int = 960, height: int = 720, ca
     return out
 
 
+def _require_qpos(log: dict, who: str) -> None:
+    if np.asarray(log["qpos"]).shape[-1] == 0:
+        raise ConfigError(f"{who}: the log has no qpos; run with episode.log_qpos = true")
+
+
 def save_log(path: Path, log: dict) -> None:
     """The fields replay needs (all episodes), from run_batch's log (field -> (B, T, ...))."""
-    if log["qpos"].shape[-1] == 0:
-        raise ConfigError("save_log: the log has no qpos; run with episode.log_qpos = true")
+    _require_qpos(log, "save_log")
     np.savez_compressed(path, **{k: np.asarray(log[k]) for k in LOG_FIELDS})
 
 
@@ -120,8 +124,7 @@ def episode_frames(cfg: Config, log: dict, episode: int, width: int = 640, heigh
     """(RGB frames, frames per second) of episode `episode` of a log with qpos (run_batch's
     log of a run with episode.log_qpos = true, or a log.npz), drawn from the logged physics
     state at the log rate, the true contacts and the target frame on top."""
-    if np.asarray(log["qpos"]).shape[-1] == 0:
-        raise ConfigError("replay: the log has no qpos; run with episode.log_qpos = true")
+    _require_qpos(log, "replay")
     n_ep = log["qpos"].shape[0]
     if not 0 <= episode < n_ep:
         raise ConfigError(f"replay: --episode {episode} is not in the run (0..{n_ep - 1})")
