@@ -1,4 +1,5 @@
-"""mjx-regrasp: hold | episode | reproduce | sweep | plot | render | replay | bench (`mjx-regrasp CMD -h`).
+"""mjx-regrasp: hold | episode | reproduce | sweep | benchmark | tune | plot | render | replay | bench
+(`mjx-regrasp CMD -h`).
 
 Every command takes `--set section.key=value` overrides of the config (the sweep command:
 of its base config; the sweep file's own keys, e.g. episodes_per_point, keep their names).
@@ -29,8 +30,8 @@ from mjx_regrasp.config import (
     read_toml,
     to_dict,
 )
-from mjx_regrasp.study import bench, benchmark, experiments, figures, limits
-from mjx_regrasp.study.store import fresh_dir, staging, write_json
+from mjx_regrasp.study import bench, benchmark, experiments, figures, limits, tune
+from mjx_regrasp.study.store import fresh_dir, locked, staging, write_json
 from mjx_regrasp.study.sweep import run_sweep
 from mjx_regrasp.study.sweep_spec import load_sweep
 from mjx_regrasp.world import rollout, scene
@@ -228,6 +229,41 @@ def _benchmark(args) -> int:
     return 0
 
 
+def _tune(args) -> int:
+    spec = tune.load_tune(args.file, args.set)
+    out = Path(args.out)
+    limits.check_plan((1 + 2 * spec.pairs) * spec.episodes)
+    limits.check_plan(2 * spec.validation_episodes)
+    enable_compilation_cache()
+    programs: dict = {}  # one compile per group, shared by every iteration and the validation
+    progress = not args.no_progress
+    with locked(out):
+        state = tune.optimise(spec, out, tune.episode_evaluator(spec, out, programs), resume=args.resume,
+                              progress=progress)
+        history = pd.read_csv(out / "history.csv")
+        figures.learning_curve(history, spec.params, out / "learning_curve.png",
+                               f"{spec.name}: seed {spec.seed}, {spec.pairs} pairs x {spec.episodes} episodes")
+        print(history[["iteration", "fitness_centre", "score_centre_ci_low", "score_centre_ci_high",
+                       "held_centre", "within_bounds_centre", *spec.keys]].to_string(index=False))
+        if spec.validation_episodes == 0:
+            print(f"wrote {out}/state.json, history.csv, learning_curve.png (no validation: validation_episodes = 0)")
+            return 0
+        doc = tune.validate(spec, out, state, programs, progress)
+    for name in ("defaults", "tuned"):
+        r = doc[name]
+        print(f"{name:9s} held {r['held']:.3f} [{r['held_ci'][0]:.3f}, {r['held_ci'][1]:.3f}]  within bounds "
+              f"{r['within_bounds']:.3f} [{r['within_bounds_ci'][0]:.3f}, {r['within_bounds_ci'][1]:.3f}]  score "
+              f"{r['score']:.4f} [{r['score_ci'][0]:.4f}, {r['score_ci'][1]:.4f}]  "
+              + ", ".join(f"{k}={v:.6g}" for k, v in r["values"].items()))
+    lo, hi = doc["score_gain_ci"]
+    print(f"score gain (tuned - defaults, paired over {doc['tuned']['n_grasped']} episodes of seed "
+          f"{doc['validation_seed']}): {doc['score_gain']:.4f} [{lo:.4f}, {hi:.4f}]; "
+          + ("the tuned values win: wrote proposed.toml" if doc["tuned_wins"]
+             else "no significant gain: the defaults stay"))
+    print(f"wrote {out}/state.json, history.csv, learning_curve.png, report.json")
+    return 0
+
+
 def _plot(args) -> int:
     store = Path(args.dir)
     if not (store / "summary.parquet").is_file():
@@ -329,6 +365,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="as for sweep: --set seed=0 (the tuning seed), --set episodes_per_point=64, "
                          "--set controller.grip_force_n=2.5")
     bk.set_defaults(func=_benchmark)
+    tp = sub.add_parser("tune", help="choose traced controller values by evolution strategies on batched noisy "
+                                     "episodes (a tune file: sweeps/tune.toml); tuned against defaults on the "
+                                     "validation seed")
+    tp.add_argument("file")
+    tp.add_argument("--out", required=True)
+    tp.add_argument("--resume", action="store_true", help="continue an interrupted tune in --out")
+    tp.add_argument("--no-progress", action="store_true")
+    tp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a tune-file key (--set iterations=4, pairs, episodes, sigma, seed), or a config key of "
+                         "the distribution's base (--set sim.impl=jax) or its chunk_size")
+    tp.set_defaults(func=_tune)
     pp = sub.add_parser("plot", help="plots of a sweep store: metrics vs axes, traces of chosen episodes "
                                      "(the store's config: no --config)")
     pp.add_argument("dir")

@@ -314,3 +314,31 @@ def plot_shapes(summary: pd.DataFrame, manifest: dict, path: Path) -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def learning_curve(history: pd.DataFrame, params, path: Path, title: str = "") -> Path:
+    """A tune run (study/tune.py): the centre's mean episode score with its 95 % interval and
+    the perturbed candidates' mean, per iteration; below, each tuned value's place within its
+    bounds (0 = low, 1 = high; log-scaled where the key is searched in log)."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    it = history["iteration"].to_numpy()
+    top.fill_between(it, history["score_centre_ci_low"], history["score_centre_ci_high"], color="tab:blue",
+                     alpha=0.2, lw=0)
+    top.plot(it, history["fitness_centre"], "o-", color="tab:blue", ms=3, label="centre (95 % interval)")
+    top.plot(it, history["fitness_perturbed_mean"], "-", color="tab:orange", lw=1, label="perturbed, mean")
+    top.set_ylabel("mean episode score")
+    top.legend(fontsize=8)
+    for p in params:
+        v = history[p.key].to_numpy(float)
+        u = ((np.log(v) - math.log(p.low)) / (math.log(p.high) - math.log(p.low)) if p.log
+             else (v - p.low) / (p.high - p.low))
+        bottom.plot(it, u, "o-", ms=3, label=f"{p.key} [{p.low:g}, {p.high:g}]{' log' if p.log else ''}")
+    bottom.set_ylim(-0.03, 1.03)
+    bottom.set_xlabel("iteration")
+    bottom.set_ylabel("place within bounds")
+    bottom.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
