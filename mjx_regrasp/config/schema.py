@@ -255,7 +255,8 @@ class ExplorationConfig(Section):
     grad_max: float = _field(100.0, 0.0, 1e6, lo_open=True, traced=True, doc="norm limit of one raw estimate (1/m)")
     smoothing: float = _field(0.9, 0.0, 1.0, hi_open=True, traced=True, doc="lambda of the sliding average")
     epsilon: float = _field(1.0, 0.0, 1e6, traced=True, doc="stop when the tangential gradient norm falls below (1/m)")
-    estimator: str = _field("per_axis", choices=("per_axis", "least_squares"), doc="a new compile")
+    estimator: str = _field("per_axis", choices=("per_axis", "least_squares", "min_norm"), doc="a new compile")
+    ls_window: int = _field(4, 2, 64, doc="least_squares: the last updates fitted together (a new compile)")
     filter: str = _field("paper", choices=("paper", "momentum", "adam"), doc="optax chain: a new compile")
 
 

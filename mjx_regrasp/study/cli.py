@@ -31,7 +31,7 @@ from mjx_regrasp.config import (
     to_dict,
 )
 from mjx_regrasp.study import bench, benchmark, experiments, figures, limits, tune
-from mjx_regrasp.study.store import fresh_dir, locked, staging, write_json
+from mjx_regrasp.study.store import fresh_dir, locked, staging, write_atomic, write_json
 from mjx_regrasp.study.sweep import run_sweep
 from mjx_regrasp.study.sweep_spec import load_sweep
 from mjx_regrasp.world import rollout, scene
@@ -207,6 +207,13 @@ def _sweep(args) -> int:
     if spec.name == "benchmark":  # the benchmark file, or one made from it: its per-stratum report
         benchmark.report(out)
         figs.append(out / "strata.png")
+    episodes = pd.read_parquet(out / "episodes.parquet")
+    if {"explore.estimator", "explore.filter"} <= set(episodes.columns):  # the gradient-estimator study
+        table = figures.gradient_study(episodes)
+        write_atomic(out / "gradient_study.csv", lambda p: table.to_csv(p, index=False))
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        figs.append(figures.gradient_estimators(table, out / "estimators.png", f"{spec.name}: seed {spec.seed}, "
+                                                f"{spec.episodes_per_point} episodes a point"))
     print(f"wrote {out}/episodes.parquet, summary.parquet, summary.csv, manifest.json")
     print(f"figures: {', '.join(str(f) for f in figs)}")
     return 0

@@ -103,7 +103,7 @@ REPRODUCE_DEFAULTS = {
 
 FIGURES = ("fig5", "fig6", "fig7")
 SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
-NOT_REPRODUCED = ("smoke",)  # the README's main job, not a result
+NOT_REPRODUCED = ("smoke", "tune")  # the README's main job; a tune file (`mjx-regrasp tune`), not a sweep
 
 
 def reproduce_plan(only=None) -> list[tuple[str, Path | None]]:

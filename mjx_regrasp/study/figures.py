@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 
 from mjx_regrasp.config import FINGERS, Config  # noqa: E402
 from mjx_regrasp.controller import gait  # noqa: E402
-from mjx_regrasp.study.stats import wilson_interval  # noqa: E402
+from mjx_regrasp.study.stats import mean_interval, wilson_interval  # noqa: E402
 from mjx_regrasp.study.store import read_manifest  # noqa: E402
 from mjx_regrasp.world import objects  # noqa: E402
 from mjx_regrasp.world.episode import controller_spec  # noqa: E402
@@ -340,5 +340,52 @@ def learning_curve(history: pd.DataFrame, params, path: Path, title: str = "") -
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+GRADIENT_STUDY = (("explore_cycles", "cycles to the stop test (mean over visits)"),
+                  ("explore_gain_time", "gain's mean arrival, cycles (mean over visits)"),
+                  ("explore_phi_gain", "gain of phi (mean over visits)"),
+                  ("slide_distance_m", "slide over the object (mm)"))
+
+
+def gradient_study(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per (estimator, filter) point of a gradient_estimators store: drops with their Wilson
+    interval; cycles to the stop test, the gain's mean arrival (scoring._per_visit) and the
+    gain of phi (each episode's mean over its visits) and the slide distance, with t
+    intervals over held episodes."""
+    rows = []
+    keys = ["explore.estimator", "explore.filter"]
+    for (est, filt), df in episodes.groupby(keys, sort=False):
+        lost = df["dropped"].astype(bool) | df["diverged"].astype(bool)
+        held = df[~lost]
+        lo, hi = wilson_interval(int(lost.sum()), len(df))
+        row = {"estimator": est, "filter": filt, "n": len(df), "dropped": int(lost.sum()), "dropped_rate": lost.mean(),
+               "dropped_ci_low": lo, "dropped_ci_high": hi}
+        for metric, _ in GRADIENT_STUDY:
+            cols = [c for c in df.columns if c.startswith(metric + "_")] if metric.startswith("explore_") else [metric]
+            per_episode = held[cols].mean(axis=1) * (1e3 if metric.endswith("_m") else 1.0)
+            m, lo, hi = mean_interval(per_episode)
+            row.update({f"{metric}_mean": m, f"{metric}_ci_low": lo, f"{metric}_ci_high": hi})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def gradient_estimators(table: pd.DataFrame, path: Path, title: str = "") -> Path:
+    """The gradient-estimator study (gradient_study's table): one panel per measure."""
+    labels = [f"{e}\n{f}" for e, f in zip(table["estimator"], table["filter"])]
+    x = np.arange(len(table))
+    fig, panels = plt.subplots(1, 1 + len(GRADIENT_STUDY), figsize=(4.2 * (1 + len(GRADIENT_STUDY)), 3.8))
+    for ax, (metric, name) in zip(panels, (("dropped", "drops (fraction, Wilson 95 %)"), *GRADIENT_STUDY)):
+        key = "dropped_rate" if metric == "dropped" else f"{metric}_mean"
+        y = table[key].to_numpy(float)
+        err = np.stack([y - table[f"{metric}_ci_low"].to_numpy(float), table[f"{metric}_ci_high"].to_numpy(float) - y])
+        ax.errorbar(x, y, yerr=np.nan_to_num(err), fmt="o", capsize=3)
+        ax.set_xticks(x, labels, fontsize=7)
+        ax.set_title(name, fontsize=9)
+    fig.suptitle(title or "gradient estimators: mean and 95 % interval (t over held episodes)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)

@@ -26,6 +26,7 @@ import numpy as np
 from mjx_regrasp.config import EpisodeConfig
 from mjx_regrasp.controller import gait
 from mjx_regrasp.controller.core import ControlInfo
+from mjx_regrasp.controller.spatial import quat_to_mat
 
 
 class Truth(NamedTuple):
@@ -102,9 +103,15 @@ def _same(name):
 
 
 def _per_visit(acc, r: Reporting, out) -> dict[str, np.ndarray]:
-    gain, cycles = acc
+    """explore_phi_gain_i, explore_cycles_i and explore_gain_time_i: the gain's mean arrival
+    (cycles), sum over the visit's EXPLORE cycles of 1 - gain so far / final gain: 0 where the
+    whole gain came at once, half the cycles for a steady climb; NaN without a gain."""
+    gain, cycles, gain_sum, n = acc
+    with np.errstate(divide="ignore", invalid="ignore"):
+        arrival = np.where(gain > 0, n - gain_sum / np.where(gain > 0, gain, 1.0), np.nan)
     return {k: v for i in range(r.visits)
-            for k, v in ((f"explore_phi_gain_{i}", gain[..., i]), (f"explore_cycles_{i}", cycles[..., i]))}
+            for k, v in ((f"explore_phi_gain_{i}", gain[..., i]), (f"explore_cycles_{i}", cycles[..., i]),
+                         (f"explore_gain_time_{i}", arrival[..., i]))}
 
 
 def _force_error(a, c: Cycle):
@@ -114,11 +121,25 @@ def _force_error(a, c: Cycle):
 
 def _explore(a, c: Cycle):
     """Per visit, at the end of its EXPLORE: the gain on the branch followed (since its last
-    restart) and the cycles Algorithm 1 ran."""
-    def at_visit(arr, value):
-        return arr.at[c.visit].set(jnp.where(c.end_explore, value, arr[c.visit]))
+    restart) and the cycles Algorithm 1 ran; over its EXPLORE cycles, the sum of the gain so
+    far and their count (the gain's arrival time: _per_visit)."""
+    def at_visit(arr, value, when):
+        return arr.at[c.visit].set(jnp.where(when, value, arr[c.visit]))
 
-    return at_visit(a[0], c.info.phi - c.info.explore.phi_start), at_visit(a[1], c.info.explore.converged_at)
+    gain_now = c.info.phi - c.info.explore.phi_start
+    return (at_visit(a[0], gain_now, c.end_explore), at_visit(a[1], c.info.explore.converged_at, c.end_explore),
+            at_visit(a[2], a[2][c.visit] + gain_now, c.exploring), at_visit(a[3], a[3][c.visit] + 1, c.exploring))
+
+
+def _slide(a, c: Cycle):
+    """The path the exploring fingertip's contact slides over the object (object frame, so
+    the object's own motion is not counted), summed over every visit's EXPLORE: (length,
+    last contact, whether there is one)."""
+    length, last, have = a
+    here = (c.truth.contact[c.info.phase.active] - c.truth.pos) @ quat_to_mat(c.truth.quat)
+    touching = c.exploring & c.truth.found[c.info.phase.active]
+    step = jnp.where(touching & have, jnp.linalg.norm(here - last), 0.0)
+    return length + step, jnp.where(touching, here, last), touching
 
 
 def _meets_bounds(acc, r: Reporting, out: dict) -> dict[str, np.ndarray]:
@@ -157,7 +178,10 @@ METRICS: tuple[Metric, ...] = (
            _same("estimate_rot_error_max_rad"), held_only=True),
     Metric("estimate_rot_error_rms_rad", SUM0, _mean_square(lambda c: c.truth.est_rot_err),
            lambda acc, r, out: {"estimate_rot_error_rms_rad": _rms(acc)}, held_only=True),
-    Metric("explore", lambda v: (jnp.zeros(max(v, 1)), jnp.zeros(max(v, 1), jnp.int32)), _explore, _per_visit),
+    Metric("slide_distance_m", lambda v: (jnp.asarray(0.0), jnp.zeros(3), jnp.asarray(False)), _slide,
+           lambda acc, r, out: {"slide_distance_m": acc[0]}),
+    Metric("explore", lambda v: (jnp.zeros(max(v, 1)), jnp.zeros(max(v, 1), jnp.int32), jnp.zeros(max(v, 1)),
+                                 jnp.zeros(max(v, 1), jnp.int32)), _explore, _per_visit),
 )
 
 

@@ -68,10 +68,10 @@ def test_algorithm1_climbs_to_the_maximum_on_a_sphere():
     assert (np.asarray(s.updates) == 4000 // ExplorationConfig().update_every).all()
 
 
-def test_least_squares_estimator_climbs_along_its_path():
+def test_min_norm_estimator_climbs_along_its_path():
     """(phi'-phi) dc/|dc|^2 sees only the directional derivative along the motion: it climbs,
     but turns towards the maximum less well than the per-axis rule."""
-    start, final, _, _ = _final_phis("least_squares")
+    start, final, _, _ = _final_phis("min_norm")
     assert (final > start + 0.1).all()
     assert np.median(final) > 8.5
 
@@ -97,9 +97,9 @@ def test_initial_gradient_is_random_with_configured_sigma():
 
 def test_raw_estimates_are_clipped_and_per_axis_is_the_papers():
     dc = jnp.array([0.001, 0.002, 0.0])
-    est = exploration.estimate_gradient(0, 0.1, dc)
+    est = exploration.estimate_gradient("per_axis", 0.1, dc)
     np.testing.assert_allclose(np.asarray(est), [100.0, 50.0, 0.0], rtol=1e-6)
-    assert float(jnp.abs(exploration.estimate_gradient(0, 0.1, jnp.zeros(3))).max()) == 0.0  # no division by 0
+    assert float(jnp.abs(exploration.estimate_gradient("per_axis", 0.1, jnp.zeros(3))).max()) == 0.0  # no division by 0
     cfg = ExplorationConfig(grad_max=10.0, smoothing=0.9)
     tx = exploration.gradient_filter(cfg, params_of(cfg))
     st = tx.init(jnp.zeros(3))
@@ -145,3 +145,39 @@ def test_without_a_branch_change_nothing_restarts():
     for _ in range(3 * cfg.update_every):
         s, _ = exploration.step(cfg, p, s, 5.0, jnp.zeros(3), jnp.array([0.0, 0.0, -1.0]), 1)
     assert int(s.restarts) == 0 and int(s.updates) == 3
+
+
+def test_least_squares_recovers_a_planes_gradient_from_two_steps():
+    """On phi = g . c (a plane), two steps in different directions determine g whole, where
+    min_norm sees only its part along the last step and per_axis divides by the small axis."""
+    g = np.array([30.0, -20.0, 0.0])
+    r_cr = jnp.eye(3)
+    steps = jnp.array([[1e-3, 2e-4, 0.0], [-3e-4, 1e-3, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    dphi = steps @ g
+    est = exploration.least_squares_estimate(steps, dphi, jnp.array([True, True, False, False]), r_cr)
+    np.testing.assert_allclose(np.asarray(est), g, rtol=1e-2)
+    one = exploration.least_squares_estimate(steps, dphi, jnp.array([True, False, False, False]), r_cr)
+    mn = exploration.min_norm_estimate(dphi[0], steps[0])
+    np.testing.assert_allclose(np.asarray(one), np.asarray(mn), rtol=1e-2)  # one step: the min-norm answer
+    assert float(jnp.abs(exploration.least_squares_estimate(steps, dphi, jnp.zeros(4, bool), r_cr)).max()) == 0.0
+
+
+def test_least_squares_window_climbs_to_the_maximum_where_the_others_stall():
+    """The window fit turns towards the maximum: from the 64 initial gradients of the per-axis
+    test, 61 reach phi > 9.9 (per_axis 36, min_norm 9)."""
+    start, final, _, s = _final_phis("least_squares", CLIMB_SEEDS)
+    assert (final > 9.9).mean() > 0.85
+    assert (final > start + 1.0).all()
+    assert s.window_dc_m.shape == (CLIMB_SEEDS, ExplorationConfig().ls_window, 3)
+
+
+def test_a_branch_change_empties_the_least_squares_window():
+    cfg = dataclasses.replace(ExplorationConfig(), estimator="least_squares", update_every=1)
+    p = params_of(cfg)
+    normal = jnp.array([0.0, 0.0, -1.0])
+    s = exploration.init(cfg, p, jax.random.PRNGKey(0), 5.0, jnp.array([0.0, 0.0, R]), 0)
+    for i in range(1, 4):
+        s, _ = exploration.step(cfg, p, s, 5.0 + 0.01 * i, jnp.array([1e-4 * i, 0.0, R]), normal, 0)
+    assert int(s.window_valid.sum()) == 3
+    s, _ = exploration.step(cfg, p, s, 0.9, jnp.array([4e-4, 0.0, R]), normal, 1)
+    assert int(s.window_valid.sum()) == 0 and int(s.restarts) == 1

@@ -53,3 +53,28 @@ def test_estimator_trace_draws_a_log(tmp_path):
            "estimate_rot_error_rad": ep(np.full(n, 0.01)), "vision_rot_error_rad": ep(np.full(n, 0.02))}
     path = figures.estimator_trace(log, load_config(), tmp_path / "est.png", episode=1, title="synthetic")
     assert path.stat().st_size > 20_000
+
+
+def test_the_gradient_study_table_counts_drops_and_averages_visits_over_held_episodes(tmp_path):
+    import pandas as pd
+
+    from mjx_regrasp.study.stats import wilson_interval
+
+    episodes = pd.DataFrame({
+        "explore.estimator": ["per_axis"] * 3 + ["least_squares"] * 3, "explore.filter": ["paper"] * 6,
+        "dropped": [False, False, True, False, False, False], "diverged": [False] * 6,
+        "explore_cycles_0": [100, 100, 3, 40, 60, 50], "explore_cycles_1": [100, 100, 3, 60, 40, 50],
+        "explore_gain_time_0": [30.0, 20.0, 0.0, 10.0, np.nan, 10.0], "explore_gain_time_1": [10.0, 20.0, 0.0] * 2,
+        "explore_phi_gain_0": [1.0, 2.0, 9.0, 3.0, 3.0, 3.0], "explore_phi_gain_1": [1.0, 2.0, 9.0, 1.0, 1.0, 1.0],
+        "slide_distance_m": [1e-3, 2e-3, 1.0, 4e-3, 4e-3, 4e-3]})
+    t = figures.gradient_study(episodes).set_index("estimator")
+    assert list(t.index) == ["per_axis", "least_squares"]  # the sweep's order
+    assert t.loc["per_axis", "dropped"] == 1 and t.loc["per_axis", "n"] == 3
+    assert (t.loc["per_axis", "dropped_ci_low"], t.loc["per_axis", "dropped_ci_high"]) == pytest.approx(
+        wilson_interval(1, 3))
+    assert t.loc["per_axis", "explore_cycles_mean"] == 100  # the dropped episode is not averaged in
+    assert t.loc["per_axis", "explore_gain_time_mean"] == pytest.approx(20.0)
+    assert t.loc["least_squares", "explore_gain_time_mean"] == pytest.approx(35.0 / 3)  # NaN left out
+    assert t.loc["per_axis", "slide_distance_m_mean"] == pytest.approx(1.5)  # mm
+    path = figures.gradient_estimators(t.reset_index(), tmp_path / "e.png")
+    assert path.stat().st_size > 10_000

@@ -86,7 +86,7 @@ def test_the_sweep_seed_seeds_every_episode_and_is_set_only_there():
         _spec(grid=[{"key": "episode.seed", "values": [0, 1]}])
 
 
-@pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper", "tracking"])
+@pytest.mark.parametrize("name", ["smoke", "gains", "thresholds", "noise", "paper", "tracking", "gradient_estimators"])
 def test_shipped_sweep_files_parse_and_validate(name):
     spec = sweep_spec.load_sweep(Path(__file__).resolve().parents[2] / "sweeps" / f"{name}.toml")
     pts = sweep_spec.points(spec)
