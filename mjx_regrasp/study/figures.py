@@ -351,8 +351,8 @@ GRADIENT_STUDY = (("explore_cycles", "cycles to the stop test (mean over visits)
 
 
 def gradient_study(episodes: pd.DataFrame) -> pd.DataFrame:
-    """Per (estimator, filter) point of a gradient_estimators store: drops with their Wilson
-    interval; cycles to the stop test, the gain's mean arrival (scoring._per_visit) and the
+    """Per (estimator, filter) point of a gradient_estimators store: drops and within both
+    bounds with their Wilson intervals; cycles to the stop test, the gain's mean arrival (scoring._per_visit) and the
     gain of phi (each episode's mean over its visits) and the slide distance, with t
     intervals over held episodes."""
     rows = []
@@ -360,9 +360,12 @@ def gradient_study(episodes: pd.DataFrame) -> pd.DataFrame:
     for (est, filt), df in episodes.groupby(keys, sort=False):
         lost = df["dropped"].astype(bool) | df["diverged"].astype(bool)
         held = df[~lost]
-        lo, hi = wilson_interval(int(lost.sum()), len(df))
-        row = {"estimator": est, "filter": filt, "n": len(df), "dropped": int(lost.sum()), "dropped_rate": lost.mean(),
-               "dropped_ci_low": lo, "dropped_ci_high": hi}
+        within = ~lost & df["meets_bounds"].astype(bool)
+        row = {"estimator": est, "filter": filt, "n": len(df)}
+        for name, flags in (("dropped", lost), ("within_bounds", within)):
+            lo, hi = wilson_interval(int(flags.sum()), len(df))
+            row.update({name: int(flags.sum()), f"{name}_rate": flags.mean(), f"{name}_ci_low": lo,
+                        f"{name}_ci_high": hi})
         for metric, _ in GRADIENT_STUDY:
             cols = [c for c in df.columns if c.startswith(metric + "_")] if metric.startswith("explore_") else [metric]
             per_episode = held[cols].mean(axis=1) * (1e3 if metric.endswith("_m") else 1.0)
@@ -377,12 +380,20 @@ def gradient_estimators(table: pd.DataFrame, path: Path, title: str = "") -> Pat
     labels = [f"{e}\n{f}" for e, f in zip(table["estimator"], table["filter"])]
     x = np.arange(len(table))
     fig, panels = plt.subplots(1, 1 + len(GRADIENT_STUDY), figsize=(4.2 * (1 + len(GRADIENT_STUDY)), 3.8))
-    for ax, (metric, name) in zip(panels, (("dropped", "drops (fraction, Wilson 95 %)"), *GRADIENT_STUDY)):
-        key = "dropped_rate" if metric == "dropped" else f"{metric}_mean"
+
+    def points(ax, metric, key, **kw):
         y = table[key].to_numpy(float)
         err = np.stack([y - table[f"{metric}_ci_low"].to_numpy(float), table[f"{metric}_ci_high"].to_numpy(float) - y])
-        ax.errorbar(x, y, yerr=np.nan_to_num(err), fmt="o", capsize=3)
+        ax.errorbar(x, y, yerr=np.nan_to_num(err), fmt="o", capsize=3, **kw)
         ax.set_xticks(x, labels, fontsize=7)
+
+    points(panels[0], "within_bounds", "within_bounds_rate", color="tab:green", label="within both bounds")
+    points(panels[0], "dropped", "dropped_rate", color="tab:red", label="dropped")
+    panels[0].set_ylim(-0.03, 1.03)
+    panels[0].legend(fontsize=7)
+    panels[0].set_title("fraction of episodes (Wilson 95 %)", fontsize=9)
+    for ax, (metric, name) in zip(panels[1:], GRADIENT_STUDY):
+        points(ax, metric, f"{metric}_mean")
         ax.set_title(name, fontsize=9)
     fig.suptitle(title or "gradient estimators: mean and 95 % interval (t over held episodes)", fontsize=10)
     fig.tight_layout()

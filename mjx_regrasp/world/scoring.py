@@ -103,12 +103,13 @@ def _same(name):
 
 
 def _per_visit(acc, r: Reporting, out) -> dict[str, np.ndarray]:
-    """explore_phi_gain_i, explore_cycles_i and explore_gain_time_i: the gain's mean arrival
-    (cycles), sum over the visit's EXPLORE cycles of 1 - gain so far / final gain: 0 where the
-    whole gain came at once, half the cycles for a steady climb; NaN without a gain."""
-    gain, cycles, gain_sum, n = acc
+    """explore_phi_gain_i, explore_cycles_i and explore_gain_time_i: the best gain's mean
+    arrival (cycles), the sum over the visit's EXPLORE cycles of 1 - best gain so far / best
+    gain of the visit: 0 where it came at once, half the cycles for a steady climb, within
+    [0, cycles]; NaN where phi never rose."""
+    gain, cycles, best, best_sum, n = acc
     with np.errstate(divide="ignore", invalid="ignore"):
-        arrival = np.where(gain > 0, n - gain_sum / np.where(gain > 0, gain, 1.0), np.nan)
+        arrival = np.where(best > 0, n - best_sum / np.where(best > 0, best, 1.0), np.nan)
     return {k: v for i in range(r.visits)
             for k, v in ((f"explore_phi_gain_{i}", gain[..., i]), (f"explore_cycles_{i}", cycles[..., i]),
                          (f"explore_gain_time_{i}", arrival[..., i]))}
@@ -121,14 +122,16 @@ def _force_error(a, c: Cycle):
 
 def _explore(a, c: Cycle):
     """Per visit, at the end of its EXPLORE: the gain on the branch followed (since its last
-    restart) and the cycles Algorithm 1 ran; over its EXPLORE cycles, the sum of the gain so
-    far and their count (the gain's arrival time: _per_visit)."""
+    restart) and the cycles Algorithm 1 ran; over its EXPLORE cycles, the best gain so far,
+    the sum of it and their count (the best gain's arrival time: _per_visit)."""
     def at_visit(arr, value, when):
         return arr.at[c.visit].set(jnp.where(when, value, arr[c.visit]))
 
     gain_now = c.info.phi - c.info.explore.phi_start
+    best = jnp.maximum(a[2][c.visit], gain_now)
     return (at_visit(a[0], gain_now, c.end_explore), at_visit(a[1], c.info.explore.converged_at, c.end_explore),
-            at_visit(a[2], a[2][c.visit] + gain_now, c.exploring), at_visit(a[3], a[3][c.visit] + 1, c.exploring))
+            at_visit(a[2], best, c.exploring), at_visit(a[3], a[3][c.visit] + best, c.exploring),
+            at_visit(a[4], a[4][c.visit] + 1, c.exploring))
 
 
 def _slide(a, c: Cycle):
@@ -181,7 +184,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("slide_distance_m", lambda v: (jnp.asarray(0.0), jnp.zeros(3), jnp.asarray(False)), _slide,
            lambda acc, r, out: {"slide_distance_m": acc[0]}),
     Metric("explore", lambda v: (jnp.zeros(max(v, 1)), jnp.zeros(max(v, 1), jnp.int32), jnp.zeros(max(v, 1)),
-                                 jnp.zeros(max(v, 1), jnp.int32)), _explore, _per_visit),
+                                 jnp.zeros(max(v, 1)), jnp.zeros(max(v, 1), jnp.int32)), _explore, _per_visit),
 )
 
 

@@ -63,6 +63,7 @@ def test_the_gradient_study_table_counts_drops_and_averages_visits_over_held_epi
     episodes = pd.DataFrame({
         "explore.estimator": ["per_axis"] * 3 + ["least_squares"] * 3, "explore.filter": ["paper"] * 6,
         "dropped": [False, False, True, False, False, False], "diverged": [False] * 6,
+        "meets_bounds": [True, False, True, True, True, False],
         "explore_cycles_0": [100, 100, 3, 40, 60, 50], "explore_cycles_1": [100, 100, 3, 60, 40, 50],
         "explore_gain_time_0": [30.0, 20.0, 0.0, 10.0, np.nan, 10.0], "explore_gain_time_1": [10.0, 20.0, 0.0] * 2,
         "explore_phi_gain_0": [1.0, 2.0, 9.0, 3.0, 3.0, 3.0], "explore_phi_gain_1": [1.0, 2.0, 9.0, 1.0, 1.0, 1.0],
@@ -72,6 +73,7 @@ def test_the_gradient_study_table_counts_drops_and_averages_visits_over_held_epi
     assert t.loc["per_axis", "dropped"] == 1 and t.loc["per_axis", "n"] == 3
     assert (t.loc["per_axis", "dropped_ci_low"], t.loc["per_axis", "dropped_ci_high"]) == pytest.approx(
         wilson_interval(1, 3))
+    assert t.loc["per_axis", "within_bounds"] == 1 and t.loc["least_squares", "within_bounds"] == 2  # held ones
     assert t.loc["per_axis", "explore_cycles_mean"] == 100  # the dropped episode is not averaged in
     assert t.loc["per_axis", "explore_gain_time_mean"] == pytest.approx(20.0)
     assert t.loc["least_squares", "explore_gain_time_mean"] == pytest.approx(35.0 / 3)  # NaN left out

@@ -1,6 +1,7 @@
 """The metrics (scoring.py): each declared once, reported per episode; a dropped or diverged
 episode's errors are NaN, its flags and counts kept."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -18,8 +19,8 @@ def test_every_metric_is_reported_once_and_errors_of_dropped_episodes_are_nan():
     batch["position_error_max_m"] = np.array([2e-4, 5e-2, 1e-4], np.float32)
     batch["orientation_error_max_rad"] = np.array([5e-3, 0.3, 1e-3], np.float32)
     batch["force_error_rms_n"] = (np.array([0.04, 9.0, 0.01]), np.array([4, 4, 4]))
-    batch["explore"] = (np.array([[0.1, 0.2]] * 3), np.array([[7, 9]] * 3), np.array([[0.3, 0.0]] * 3),
-                        np.array([[4, 9]] * 3))
+    batch["explore"] = (np.array([[0.1, 0.2]] * 3), np.array([[7, 9]] * 3), np.array([[0.1, 0.2]] * 3),
+                        np.array([[0.3, 0.2]] * 3), np.array([[4, 9]] * 3))
     batch["stability_branch_fraction"] = (np.array([10, 10, 10]), np.array([5, 0, 10]))
     batch["estimate_pos_error_rms_m"] = (np.array([4e-8, 1.0, 4e-8]), np.array([4, 4, 4]))
     batch["estimate_rot_error_rms_rad"] = (np.array([4e-6, 1.0, 4e-6]), np.array([4, 4, 4]))
@@ -30,8 +31,8 @@ def test_every_metric_is_reported_once_and_errors_of_dropped_episodes_are_nan():
     assert [k for k in out if not k.startswith("explore_")] == declared
     assert list(out)[-6:] == ["explore_phi_gain_0", "explore_cycles_0", "explore_gain_time_0", "explore_phi_gain_1",
                               "explore_cycles_1", "explore_gain_time_1"]
-    np.testing.assert_allclose(out["explore_gain_time_0"], 4 - 0.3 / 0.1)  # gains 0.1 x 3 over 4 cycles: 1 late
-    np.testing.assert_allclose(out["explore_gain_time_1"], 9.0)  # none of the gain before the last cycle
+    np.testing.assert_allclose(out["explore_gain_time_0"], 4 - 0.3 / 0.1)  # best 0.1 on 3 of 4 cycles: 1 late
+    np.testing.assert_allclose(out["explore_gain_time_1"], 8.0)  # the best gain on the last of 9 cycles
     np.testing.assert_array_equal(out["meets_bounds"], [True, False, False])
     for m in scoring.METRICS:
         if m.held_only:
@@ -86,3 +87,19 @@ def test_the_controller_is_told_its_spec_and_its_own_latency_assumption():
     assert controller_spec(late).vision_latency_cycles == 3
     wrong = load_config(overrides=["noise.vision_latency_cycles=3", "estimator.vision_latency_cycles=0"])
     assert controller_spec(wrong).vision_latency_cycles == 0
+
+
+def test_the_gain_time_is_the_best_gains_mean_arrival():
+    """Gains 0, 1, 2, 1 over four EXPLORE cycles of visit 0: best so far 0, 1, 2, 2 of 2 ->
+    (1 + 0.5 + 0 + 0) = 1.5 cycles late; a fall after the best does not count."""
+    explore = next(m for m in scoring.METRICS if m.name == "explore")
+    a = explore.init(1)
+    for k, g in enumerate([0.0, 1.0, 2.0, 1.0]):
+        info = type("Info", (), {"phi": jnp.asarray(g), "explore": type("E", (), {"phi_start": jnp.asarray(0.0),
+                                                                                  "converged_at": jnp.asarray(4)})})
+        c = scoring.Cycle(truth=None, info=info, dropped=False, diverged=False, manip=True, exploring=jnp.asarray(True),
+                          passive=None, end_explore=jnp.asarray(k == 3), end_regrip=False, visit=0)
+        a = explore.update(a, c)
+    out = explore.report(jax.tree.map(lambda x: np.asarray(x)[None], a), scoring.Reporting(EpisodeConfig(), 1), {})
+    np.testing.assert_allclose(out["explore_gain_time_0"], [1.5])
+    np.testing.assert_allclose(out["explore_phi_gain_0"], [1.0])  # the gain at the end
