@@ -53,6 +53,13 @@ def tiny_spec(**kw):
 # quantity in float32, so only the batch's mean, which is what a sweep reports, is compared:
 # within BRANCH_MEAN_ATOL (3 of 20 cycles; measured at most 0.12)
 CHUNK_ATOL = {"_rad": 5e-3, "_m": 2e-4, "_n": 5e-2}
+# explore_gain_time_i is when a noisy objective's best value arrived: a best that two cycles
+# nearly share, or a gain near 0 (NaN where phi never rose), moves it by several cycles with
+# float32 rounding (measured on the tiny reference sweep: 5.7 against 4.9 cycles for a 2-device
+# mesh, 9.9 against 4.9 and a NaN against 18.3 for MJX-Warp). It is not an episode-by-episode
+# quantity across backends or batch shapes; its definition is tested in tests/world/test_scoring.py
+# and its batch invariance on C MuJoCo (bit for bit) in tests/study/test_sweep.py
+NOT_PER_EPISODE = ("explore_gain_time_",)
 BRANCH_MEAN_ATOL = 0.15
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
@@ -62,6 +69,9 @@ def assert_equivalent(got, ref):
     Every column is checked and every mismatch reported at once."""
     failures = []
     for c in ref.columns:
+        if c.startswith(NOT_PER_EPISODE):
+            assert c in got, c
+            continue
         try:
             if ref[c].dtype == bool or np.issubdtype(ref[c].dtype, np.integer):
                 assert (got[c] == ref[c]).all(), f"{c}: {got[c].tolist()} != {ref[c].tolist()}"
