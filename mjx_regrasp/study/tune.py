@@ -407,13 +407,44 @@ def optimise(spec: TuneSpec, out: Path, evaluate: Evaluate, resume: bool = False
     return state
 
 
+class _Used(dict):
+    """A program cache that records which keys a run looked up or added."""
+
+    def __init__(self, programs: dict):
+        super().__init__(programs)
+        self.used: set[str] = set()
+
+    def get(self, key, default=None):
+        self.used.add(key)
+        return super().get(key, default)
+
+    def __setitem__(self, key, value):
+        self.used.add(key)
+        super().__setitem__(key, value)
+
+
+def keep_used(programs: dict | None, run: Callable[[dict | None], Any]) -> Any:
+    """run(cache) with `programs`, which keeps afterwards only the programs that this run used.
+    Each iteration draws new objects and static values, so most of its programs are its own:
+    kept for good they pile up (each compiled program holds its own memory mappings; a CPU
+    tune of four iterations and its validation ran out of them, 65,530 by default on Linux)."""
+    if programs is None:
+        return run(None)
+    cache = _Used(programs)
+    result = run(cache)
+    programs.clear()
+    programs.update({k: v for k, v in cache.items() if k in cache.used})
+    return result
+
+
 def episode_evaluator(spec: TuneSpec, out: Path, programs: dict | None = None, progress: bool = False,
                       after_chunk=None) -> Evaluate:
-    """Fitness of each candidate: its mean episode score over the iteration's episodes."""
+    """Fitness of each candidate: its mean episode score over the iteration's episodes;
+    `programs` keeps the compiled programs the last iteration used."""
     def evaluate(i: int, xs: np.ndarray):
         sw = candidate_sweep(spec, f"{spec.name}-{i:04d}", xs, iteration_seed(spec, i), spec.episodes)
-        episodes, s = run_candidates(sw, out / "iterations" / f"{i:04d}", spec.score, programs, progress,
-                                     after_chunk)
+        episodes, s = keep_used(programs, lambda cache: run_candidates(
+            sw, out / "iterations" / f"{i:04d}", spec.score, cache, progress, after_chunk))
         by_point = s.groupby(episodes.loc[s.index, "point"]).mean().reindex(range(len(xs)))
         if by_point.isna().any():
             raise ConfigError(f"iteration {i}: no episode of the distribution had a grasp (all {spec.episodes} "

@@ -189,3 +189,15 @@ def test_a_tiny_episode_tune_runs_resumes_an_interrupted_iteration_exactly_and_v
     assert doc["validation_seed"] == 1 and doc["defaults"]["values"]["controller.kp_pos"] == pytest.approx(0.8)
     assert (ref / "learning_curve.png").is_file() and (ref / "validation" / "episodes.parquet").is_file()
     assert (ref / "proposed.toml").is_file() == doc["tuned_wins"]
+
+
+def test_an_iteration_keeps_only_the_programs_it_used():
+    programs = {"a": 1, "b": 2}
+
+    def run(cache):
+        assert cache.get("a") == 1 and cache.get("c") is None
+        cache["c"] = 3
+        return "done"
+
+    assert tune.keep_used(programs, run) == "done" and programs == {"a": 1, "c": 3}
+    assert tune.keep_used(None, lambda cache: cache) is None
