@@ -254,8 +254,7 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
         df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, no_grasp=False)
         if spec.randomize:  # each episode's drawn values, with its row
             df = _with_draws(df, spec, drawn)
-        for k, v in m.items():
-            df[k] = np.asarray(v)
+        df = pd.concat([df, pd.DataFrame({k: np.asarray(v) for k, v in m.items()}, index=df.index)], axis=1)
         store.write_atomic(out / "chunks" / chunk.name, lambda p, df=df: df.to_parquet(p, index=False))
         manifest["chunk_records"][chunk.name] = store.chunk_record(out / "chunks" / chunk.name, len(df),
                                                                   list(df.columns))
