@@ -57,7 +57,7 @@ def outcomes(episodes: pd.DataFrame) -> pd.DataFrame:
                          "no_grasp": no_grasp}, index=episodes.index)
 
 
-def _rates(flags: pd.DataFrame) -> dict:
+def rates(flags: pd.DataFrame) -> dict:
     """n, and each rate with its Wilson interval: held and within-bounds over the episodes
     where a grasp exists (what the targets are stated on), no-grasp over all."""
     n_all = len(flags)
@@ -84,7 +84,7 @@ def strata(episodes: pd.DataFrame) -> pd.DataFrame:
     """One row overall, then one per band of each stratum present: stratum, band, n,
     n_grasped, and held / within_bounds / no_grasp with their intervals."""
     flags = outcomes(episodes)
-    rows = [{"stratum": "all", "band": "all", **_rates(flags)}]
+    rows = [{"stratum": "all", "band": "all", **rates(flags)}]
     for name, (key, edges) in STRATA.items():
         col = DRAWN + key
         if col not in episodes:
@@ -94,7 +94,7 @@ def strata(episodes: pd.DataFrame) -> pd.DataFrame:
             values = values.abs() * SCALE_TO_SHOWN[key] if edges != "sign" else values
         labels = _band_labels(values, edges)
         for band in sorted(labels.unique(), key=lambda b: (len(b), b)):
-            rows.append({"stratum": name, "band": band, **_rates(flags[labels == band])})
+            rows.append({"stratum": name, "band": band, **rates(flags[labels == band])})
     return pd.DataFrame(rows)
 
 

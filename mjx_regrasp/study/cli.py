@@ -207,9 +207,8 @@ def _sweep(args) -> int:
     if spec.name == "benchmark":  # the benchmark file, or one made from it: its per-stratum report
         benchmark.report(out)
         figs.append(out / "strata.png")
-    episodes = pd.read_parquet(out / "episodes.parquet")
-    if {"explore.estimator", "explore.filter"} <= set(episodes.columns):  # the gradient-estimator study
-        table = figures.gradient_study(episodes)
+    if {"explore.estimator", "explore.filter"} <= {k for a in spec.grid for k in a.keys}:  # the estimator study
+        table = figures.gradient_study(pd.read_parquet(out / "episodes.parquet"))
         write_atomic(out / "gradient_study.csv", lambda p: table.to_csv(p, index=False))
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
         figs.append(figures.gradient_estimators(table, out / "estimators.png", f"{spec.name}: seed {spec.seed}, "
@@ -242,7 +241,7 @@ def _tune(args) -> int:
     limits.check_plan((1 + 2 * spec.pairs) * spec.episodes)
     limits.check_plan(2 * spec.validation_episodes)
     enable_compilation_cache()
-    programs: dict = {}  # one compile per group, shared by every iteration and the validation
+    programs: dict = {}  # the last iteration's programs, reused where the next one has the same
     progress = not args.no_progress
     with locked(out):
         state = tune.optimise(spec, out, tune.episode_evaluator(spec, out, programs), resume=args.resume,
@@ -258,8 +257,8 @@ def _tune(args) -> int:
         doc = tune.validate(spec, out, state, programs, progress)
     for name in ("defaults", "tuned"):
         r = doc[name]
-        print(f"{name:9s} held {r['held']:.3f} [{r['held_ci'][0]:.3f}, {r['held_ci'][1]:.3f}]  within bounds "
-              f"{r['within_bounds']:.3f} [{r['within_bounds_ci'][0]:.3f}, {r['within_bounds_ci'][1]:.3f}]  score "
+        print(f"{name:9s} held {r['held']:.3f} [{r['held_ci_low']:.3f}, {r['held_ci_high']:.3f}]  within bounds "
+              f"{r['within_bounds']:.3f} [{r['within_bounds_ci_low']:.3f}, {r['within_bounds_ci_high']:.3f}]  score "
               f"{r['score']:.4f} [{r['score_ci'][0]:.4f}, {r['score_ci'][1]:.4f}]  "
               + ", ".join(f"{k}={v:.6g}" for k, v in r["values"].items()))
     lo, hi = doc["score_gain_ci"]
@@ -322,6 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="mjx-regrasp", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
+    def resumable(sp, what):
+        sp.add_argument("--out", required=True)
+        sp.add_argument("--resume", action="store_true", help=f"continue an interrupted {what} in --out")
+        sp.add_argument("--no-progress", action="store_true")
+
     def common(sp):
         sp.add_argument("--config", help="TOML file (defaults are used where it is silent)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -351,9 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("file")
     sp.add_argument("--config", help="TOML file of base config defaults; the sweep file's [base] and --set "
                                      "override it")
-    sp.add_argument("--out", required=True)
-    sp.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
-    sp.add_argument("--no-progress", action="store_true")
+    resumable(sp, "sweep")
     sp.add_argument("--coordinator", help="multi-host: HOST:PORT of process 0 (jax.distributed.initialize)")
     sp.add_argument("--num-processes", type=int, default=1)
     sp.add_argument("--process-id", type=int, default=0)
@@ -365,9 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
                                           "tasks and sensing; held / within-bounds / no-grasp by stratum")
     bk.add_argument("--file", default=str(benchmark.BENCHMARK_FILE), help="the benchmark's sweep file")
     bk.add_argument("--config", help="TOML file of base config defaults (the controller to benchmark)")
-    bk.add_argument("--out", required=True)
-    bk.add_argument("--resume", action="store_true", help="continue an interrupted benchmark in --out")
-    bk.add_argument("--no-progress", action="store_true")
+    resumable(bk, "benchmark")
     bk.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="as for sweep: --set seed=0 (the tuning seed), --set episodes_per_point=64, "
                          "--set controller.grip_force_n=2.5")
@@ -376,9 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "episodes (a tune file: sweeps/tune.toml); tuned against defaults on the "
                                      "validation seed")
     tp.add_argument("file")
-    tp.add_argument("--out", required=True)
-    tp.add_argument("--resume", action="store_true", help="continue an interrupted tune in --out")
-    tp.add_argument("--no-progress", action="store_true")
+    resumable(tp, "tune")
     tp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a tune-file key (--set iterations=4, pairs, episodes, sigma, seed), or a config key of "
                          "the distribution's base (--set sim.impl=jax) or its chunk_size")

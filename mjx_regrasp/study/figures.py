@@ -329,10 +329,8 @@ def learning_curve(history: pd.DataFrame, params, path: Path, title: str = "") -
     top.set_ylabel("mean episode score")
     top.legend(fontsize=8)
     for p in params:
-        v = history[p.key].to_numpy(float)
-        u = ((np.log(v) - math.log(p.low)) / (math.log(p.high) - math.log(p.low)) if p.log
-             else (v - p.low) / (p.high - p.low))
-        bottom.plot(it, u, "o-", ms=3, label=f"{p.key} [{p.low:g}, {p.high:g}]{' log' if p.log else ''}")
+        bottom.plot(it, p.place(history[p.key].to_numpy(float)), "o-", ms=3,
+                    label=f"{p.key} [{p.low:g}, {p.high:g}]{' log' if p.log else ''}")
     bottom.set_ylim(-0.03, 1.03)
     bottom.set_xlabel("iteration")
     bottom.set_ylabel("place within bounds")

@@ -98,8 +98,8 @@ def write_json(path: Path, doc: dict) -> None:
     write_atomic(path, lambda p: p.write_text(json.dumps(finite(doc), indent=1, default=str, allow_nan=False)))
 
 
-def read_manifest(out: Path) -> dict:
-    path = Path(out) / "manifest.json"
+def read_manifest(out: Path, name: str = "manifest.json") -> dict:
+    path = Path(out) / name
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
@@ -174,20 +174,21 @@ def chunk_is_intact(path: Path, record: dict | None, rows: int) -> bool:
     return meta.num_rows == rows and list(meta.schema.names) == record.get("columns")
 
 
-def prepare_dir(out: Path, resume: bool, spec_doc: dict) -> dict:
-    """Refuse to overwrite; on resume, check that the store belongs to the same sweep.
-    Returns the existing manifest ({} for a new store)."""
+def prepare_dir(out: Path, resume: bool, spec_doc: dict, record: str = "manifest.json", what: str = "sweep",
+                kind: str = "sweep store") -> dict:
+    """Refuse to overwrite; on resume, check that the folder belongs to the same `what` (its
+    `record` file's "spec"). Returns the existing record ({} for a new folder)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file; a sweep store is a folder")
+        raise ConfigError(f"--out {out} is a file; a {kind} is a folder")
     if out.exists() and any(p.name not in STORE_FILES_IGNORED for p in out.iterdir()):
         if not resume:
             raise ConfigError(f"{out} exists; pass --resume to continue it, or choose a new directory")
-        if not (out / "manifest.json").is_file():
-            raise ConfigError(f"{out} is not a sweep store (no manifest.json)")
-        manifest = read_manifest(out)
+        if not (out / record).is_file():
+            raise ConfigError(f"{out} is not a {kind} (no {record})")
+        manifest = read_manifest(out, record)
         if manifest["spec"] != json.loads(json.dumps(spec_doc)):
-            raise ConfigError(f"{out} holds a different sweep; --resume needs the same sweep file and overrides")
+            raise ConfigError(f"{out} holds a different {what}; --resume needs the same {what} file and overrides")
         return manifest
     return {}
 

@@ -59,8 +59,8 @@ from tqdm import tqdm
 
 from mjx_regrasp.config import ConfigError, config_from_dict, is_traced, merge_overrides, read_toml
 from mjx_regrasp.study import store, sweep
-from mjx_regrasp.study.benchmark import BENCHMARK_FILE, outcomes
-from mjx_regrasp.study.stats import mean_interval, wilson_interval
+from mjx_regrasp.study.benchmark import BENCHMARK_FILE, outcomes, rates
+from mjx_regrasp.study.stats import mean_interval
 from mjx_regrasp.study.sweep_spec import GridAxis, SweepSpec, load_sweep, sweep_override
 
 TUNABLE_SECTIONS = ("controller", "explore", "estimator")  # the controller's own numbers, not the world's
@@ -86,10 +86,14 @@ class Param:
         v = lo + (hi - lo) * jax.nn.sigmoid(jnp.clip(z, -Z_MAX, Z_MAX))
         return jnp.exp(v) if self.log else v
 
+    def place(self, value):
+        """Where a value sits within the bounds: 0 at low, 1 at high (in log where searched so)."""
+        lo, hi = (np.log(self.low), np.log(self.high)) if self.log else (self.low, self.high)
+        return ((np.log(value) if self.log else value) - lo) / (hi - lo)
+
     def coordinate(self, value: float) -> float:
         """The inverse of value(): the z of a value inside the bounds."""
-        lo, hi = (math.log(self.low), math.log(self.high)) if self.log else (self.low, self.high)
-        u = ((math.log(value) if self.log else value) - lo) / (hi - lo)
+        u = float(self.place(value))
         return float(np.clip(math.log(u / (1.0 - u)), -Z_MAX, Z_MAX))
 
 
@@ -147,7 +151,7 @@ def _param(i: int, d, defaults) -> Param:
         raise ConfigError(f"{where}: {key!r} is not a traced key of {', '.join(TUNABLE_SECTIONS)} (only those "
                           "are the controller's own and share one compiled program across candidates)")
     default = getattr(getattr(defaults, section), field)
-    if isinstance(default, (bool, str)) or isinstance(default, int):
+    if isinstance(default, (bool, str, int)):
         raise ConfigError(f"{where} ({key}): an integer or choice cannot be tuned by a gradient; fix it in the "
                           "distribution's [base] or sweep it")
     lo, hi = d.get("low"), d.get("high")
@@ -337,7 +341,7 @@ def run_candidates(sweep_spec: SweepSpec, out: Path, score: Score, programs: dic
 # ----------------------------------------------------------------- the run
 
 
-def _save(out: Path, spec: TuneSpec, state: State) -> None:
+def _save(out: Path, state: State) -> None:
     leaves, _ = jax.tree.flatten(state.opt_state)
     store.write_json(out / "state.json", {"iteration": state.iteration, "z": np.asarray(state.z).tolist(),
                                           "opt_state": [np.asarray(a).tolist() for a in leaves],
@@ -355,19 +359,10 @@ def _load(out: Path, spec: TuneSpec) -> State:
 def open_run(spec: TuneSpec, out: Path, resume: bool) -> State:
     """A new run folder, or the checkpoint of the same tune (refused for another one)."""
     out = Path(out)
-    doc = spec.as_dict()
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file; a tune run is a folder")
-    if out.exists() and any(p.name not in store.STORE_FILES_IGNORED for p in out.iterdir()):
-        if not resume:
-            raise ConfigError(f"{out} exists; pass --resume to continue it, or choose a new directory")
-        if not (out / "tune.json").is_file():
-            raise ConfigError(f"{out} is not a tune run (no tune.json)")
-        if json.loads((out / "tune.json").read_text()) != doc:
-            raise ConfigError(f"{out} holds a different tune; --resume needs the same tune file and overrides")
+    if store.prepare_dir(out, resume, spec.as_dict(), record="tune.json", what="tune", kind="tune run"):
         return _load(out, spec) if (out / "state.json").is_file() else initial_state(spec)
     out.mkdir(parents=True, exist_ok=True)
-    store.write_json(out / "tune.json", doc)
+    store.write_json(out / "tune.json", {"spec": spec.as_dict()})
     store.write_json(out / "provenance.json", {**store.provenance(), "started": store.now()})
     return initial_state(spec)
 
@@ -395,8 +390,8 @@ def optimise(spec: TuneSpec, out: Path, evaluate: Evaluate, resume: bool = False
                "fitness_perturbed_mean": float(np.mean(fitness[1:])),
                "fitness_perturbed_max": float(np.max(fitness[1:])),
                "ascent_norm": float(jnp.linalg.norm(g)), **centre, "wall_s": time.perf_counter() - t0}
-        state = State(state.iteration, state.z, state.opt_state, [*state.history, row])
-        _save(out, spec, state)
+        state = state._replace(history=[*state.history, row])
+        _save(out, state)
         bar.update(1)
         bar.set_postfix(score=f"{fitness[0]:.3f}")
         if after_iteration is not None:
@@ -472,16 +467,11 @@ def validate(spec: TuneSpec, out: Path, state: State, programs: dict | None = No
     flags = outcomes(episodes)
     table = {}
     for point, name in ((0, "defaults"), (1, "tuned")):
-        rows = episodes.index[(episodes["point"] == point) & ~flags["no_grasp"]]
-        f = flags.loc[rows]
-        entry = {"values": dict(zip(spec.keys, (defaults if point == 0 else tuned).tolist())), "n_grasped": len(rows)}
-        for rate in ("held", "within_bounds"):
-            k = int(f[rate].sum())
-            lo, hi = wilson_interval(k, len(rows))
-            entry.update({rate: k / len(rows) if len(rows) else math.nan, f"{rate}_ci": [lo, hi]})
-        m, lo, hi = mean_interval(s.loc[rows])
-        entry.update({"score": m, "score_ci": [lo, hi]})
-        table[name] = entry
+        rows = episodes.index[episodes["point"] == point]
+        grasped = rows[~flags.loc[rows, "no_grasp"]]
+        m, lo, hi = mean_interval(s.loc[grasped])
+        table[name] = {"values": dict(zip(spec.keys, (defaults if point == 0 else tuned).tolist())),
+                       **rates(flags.loc[rows]), "score": m, "score_ci": [lo, hi]}
     paired = pd.DataFrame({"point": episodes.loc[s.index, "point"], "episode": episodes.loc[s.index, "episode"],
                            "score": s}).pivot(index="episode", columns="point", values="score").dropna()
     diff, lo, hi = mean_interval(paired[1] - paired[0]) if len(paired) else (math.nan,) * 3
