@@ -108,6 +108,9 @@ class GraspConfig(Section):
                                      "negative: links may be inside it by that much")
     joint_margin: float = _field(0.05, 0.0, 0.4, doc="every joint this fraction of its range inside its limits "
                                  "at the initial grasp")
+    carry_rad: float = _field(0.14, 0.0, 0.5, doc="where the gait returns the fingers (gait.reposition), grasp "
+                              "synthesis prefers a grasp whose contacts turned this far either way about the turn "
+                              "axis stay in reach with every joint grasp.joint_margin inside its limits (0: none)")
     cone_fraction: float = _field(0.85, 0.05, 1.0, doc="every passive set's planned forces (towards its contact "
                                   "centroid) within this fraction of the friction cone's half angle")
     min_sigma: float = _field(0.05, 0.0, 10.0, doc="every passive set's smallest grasp-matrix singular value "

@@ -17,6 +17,17 @@ Every candidate must satisfy, at the touching configuration:
   margin    every actuator coordinate `grasp.joint_margin` of its range inside its limits,
   clearance every other hand geom (links, palm) grasp.link_clearance_m from the object.
 
+And one preference, where the gait returns each finger after it is carried (gait.reposition):
+  carry     the IK of the contacts turned `grasp.carry_rad` either way about the turn axis
+            (the object's x axis, through its centre) keeps every actuator coordinate
+            grasp.joint_margin inside its limits. The passive fingers carry every MOVE as
+            such a rigid turn; a grasp that reaches only its touching configuration puts a
+            joint on its limit within a few degrees of one sign (the 5 cm sphere's seed:
+            the ring finger's knuckle at -4 deg, and the object is lost at -8 deg steps).
+            The carry margin is the smallest of the two; a placement short of it is kept as
+            a fallback while CARRY_PATTERNS more patterns are searched, and the best
+            fallback is taken where none reaches it: the preference never refuses an object.
+
 Search (deterministic): azimuth patterns of the seed cross (thumb opposite the middle finger,
 fore and ring fingers at +-spread) turned by an offset, nearest to the seed first; for the
 first pattern that passes closure, a grid of centres around the seed centre, all solved in
@@ -81,6 +92,9 @@ SCREEN_MISS_M = 1e-3
 SCREEN_MARGIN_SLACK = 0.02
 SCREEN_GAP_SLACK_M = 5e-4
 FINAL_BATCH = 16
+# patterns searched for a placement with the carry margin after the first that has every
+# constraint but it (each costs about three IK screens)
+CARRY_PATTERNS = 8
 
 
 class GraspError(ConfigError):
@@ -193,6 +207,34 @@ def reach(kin: kinematics.HandKinematics, targets: np.ndarray,
     return np.asarray(z, np.float64), miss, np.minimum(frac, 1.0 - frac).min(-1)
 
 
+def carried(points: np.ndarray, normals: np.ndarray, quat, turn_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contacts (relative to the object centre) and normals (..., 4, 3), palm frame, after the
+    object at `quat` (palm <- object) turns rigidly by `turn_rad` about its x axis."""
+    q = np.asarray(quat, float)
+    axis = np.asarray(quat_to_mat(jnp.asarray(q / np.linalg.norm(q))), float)[:, 0]
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    rot = np.eye(3) + math.sin(turn_rad) * k + (1.0 - math.cos(turn_rad)) * (k @ k)  # Rodrigues
+    return points @ rot.T, normals @ rot.T
+
+
+def carry_margin(kin: kinematics.HandKinematics, centres: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                 quat, turn_rad: float, iterations: int = IK_ITERATIONS, batch: int = 1) -> np.ndarray:
+    """Per placement (n centres), the smallest joint margin (fraction of a range) of the IK
+    that carries the contacts `turn_rad` either way, 0 where a turned contact stays out of
+    reach by more than SCREEN_MISS_M; inf where turn_rad is 0 (no preference). The solves
+    are padded to `batch` placements (the shapes the search compiles already)."""
+    n = len(centres)
+    out = np.full(n, np.inf)
+    if turn_rad == 0.0 or n == 0:
+        return out
+    pick = np.resize(np.arange(n), max(n, batch))
+    for sign in (-1.0, 1.0):
+        pts, nrm = carried(points, normals, quat, sign * turn_rad)
+        _, miss, margin = reach(kin, tip_targets(kin, centres[pick], pts, nrm, TOUCH_DEPTH_M), iterations)
+        out = np.minimum(out, np.where(miss[:n] <= SCREEN_MISS_M, margin[:n], 0.0))
+    return out
+
+
 def object_qpos(palm_pos, palm_rot, centre_palm, quat_palm) -> np.ndarray:
     """The object's world pose as a free-joint qpos (7,) for a centre and orientation given in
     the palm frame (scene.build_mj_model places the body with it too)."""
@@ -282,6 +324,7 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                object_qpos_adr: np.ndarray, palm_pos: np.ndarray, palm_rot: np.ndarray) -> Grasp:
     """The initial grasp for cfg's object (see the module docstring); raises GraspError."""
     g = cfg.grasp
+    turn = g.carry_rad if cfg.gait.reposition else 0.0  # the paper's gait carries for ever: no preference
     what = f"object.shape={cfg.object.shape!r}, half_extents_m={list(cfg.object.half_extents_m)}"
     search = _Candidates(cfg)
     cands = iter(search)
@@ -299,15 +342,18 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         gaps = link_clearances(m, qpos, obj_geom, tips)
         return min(gaps.items(), key=lambda kv: kv[1]) if gaps else ("", np.inf)
 
-    def result(quat, az, pts, nrm, c, centre, z, miss, margin, link, gap):
+    def result(quat, az, pts, nrm, c, centre, z, miss, margin, link, gap, carry):
         z_press = _solve_one(kin, jnp.asarray(tip_targets(kin, centre, pts, nrm, g.squeeze_m)), jnp.asarray(z))
         return Grasp(object_pos_palm_m=np.asarray(centre), object_quat_palm=np.asarray(quat),
                      azimuth_rad=np.asarray(az), z_touch=np.asarray(z), z_press=np.asarray(z_press, np.float64),
                      contacts_palm_m=centre + pts, normals_palm=nrm,
                      margins={**c, "ik_miss_m": float(miss), "joint_margin": float(margin),
-                              "link_clearance_m": float(gap), "closest_link": link})
+                              "link_clearance_m": float(gap), "closest_link": link,
+                              "carry_rad": float(turn), "carry_margin": float(carry)})
 
     # the seed placement of the first candidate alone: the common case costs one IK solve
+    # (an explicit centre is taken as given: no carry search)
+    best, patterns_left = None, CARRY_PATTERNS  # the best placement short of the carry margin, and how long to look on
     quat, az, pts, nrm, c = first
     z, miss, margin = reach(kin, tip_targets(kin, seed[None], pts, nrm, TOUCH_DEPTH_M))
     if miss[0] <= g.ik_tolerance_m and margin[0] >= g.joint_margin:
@@ -317,7 +363,11 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                 raise GraspError(f"grasp: at grasp.object_pos_palm_m {list(g.object_pos_palm_m)} link {link} is "
                                  f"{gap * 1e3:.2f} mm from {what} (grasp.link_clearance_m "
                                  f"{g.link_clearance_m * 1e3:.2f} mm)")
-            return result(quat, az, pts, nrm, c, seed, z[0], miss[0], margin[0], link, gap)
+            carry = carry_margin(kin, seed[None], pts, nrm, quat, turn)[0]
+            args = (quat, az, pts, nrm, c, seed, z[0], miss[0], margin[0], link, gap, carry)
+            if carry >= g.joint_margin or g.object_pos_palm_m:
+                return result(*args)
+            best = args
     if g.object_pos_palm_m:
         centres = seed[None]
     else:
@@ -328,6 +378,8 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
     # every (turn, pattern) pair that passes closure (400 in the first pass, 1176 in all): the
     # 7 cm sphere's first placement with clearance comes after 32 of them (elevation 25 deg)
     for quat, az, pts, nrm, c in itertools.chain([first], cands):
+        if best is not None and patterns_left == 0:
+            break
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:
             near = np.stack([trees[f].query(targets[:, f])[0] for f in range(len(FINGERS))], -1)  # (n, 4)
@@ -344,6 +396,8 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         else:
             z, miss, margin = reach(kin, targets)
             sub = np.arange(1)
+        if best is not None:  # a screened pattern after the first fallback
+            patterns_left -= 1
         sub_targets, sub_centres = targets[sub], centres[sub]
         screened = np.flatnonzero((miss <= SCREEN_MISS_M) & (margin >= g.joint_margin - SCREEN_MARGIN_SLACK))
         if len(screened) == 0:
@@ -356,7 +410,10 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                 fails["miss"] = min(fails["miss"], (float(miss[i]), FINGERS[int(np.argmax(
                     np.linalg.norm(tips_i - sub_targets[i], axis=-1)))]))
             continue
-        screened = screened[np.argsort(-margin[screened], kind="stable")]
+        # the carried placements first (any carry margin past grasp.joint_margin alike), then by the touch margin
+        shape = (SCREEN_ITERATIONS, SCREEN_BATCH) if len(centres) > 1 else (IK_ITERATIONS, 1)
+        carry = np.minimum(carry_margin(kin, sub_centres[screened], pts, nrm, quat, turn, *shape), g.joint_margin)
+        screened = screened[np.lexsort((-margin[screened], -carry))]
         # clearance on the host for every screened placement (cheap), then the clear ones in full
         gaps = [clearance(z[i], sub_centres[i], quat) for i in screened]
         clear = [i for i, (_, gap) in zip(screened, gaps) if gap >= g.link_clearance_m - SCREEN_GAP_SLACK_M]
@@ -366,7 +423,9 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
             continue
         pick = np.resize(np.asarray(clear[:FINAL_BATCH], int), FINAL_BATCH)
         z, miss, margin = reach(kin, sub_targets[pick])
-        for k in range(min(len(clear), FINAL_BATCH)):
+        n = min(len(clear), FINAL_BATCH)
+        carry = carry_margin(kin, sub_centres[pick[:n]], pts, nrm, quat, turn, IK_ITERATIONS, FINAL_BATCH)
+        for k in range(n):
             if miss[k] > g.ik_tolerance_m:
                 fails["miss"] = min(fails["miss"], (float(miss[k]), "(after the full solve)"))
                 continue
@@ -374,9 +433,16 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
                 fails["margin"] = max(fails["margin"], float(margin[k]))
                 continue
             link, gap = clearance(z[k], sub_centres[pick[k]], quat)
-            if gap >= g.link_clearance_m:
-                return result(quat, az, pts, nrm, c, sub_centres[pick[k]], z[k], miss[k], margin[k], link, gap)
-            fails["gap"] = max(fails["gap"], (gap, link))
+            if gap < g.link_clearance_m:
+                fails["gap"] = max(fails["gap"], (gap, link))
+                continue
+            args = (quat, az, pts, nrm, c, sub_centres[pick[k]], z[k], miss[k], margin[k], link, gap, carry[k])
+            if carry[k] >= g.joint_margin:
+                return result(*args)
+            if best is None or carry[k] > best[-1]:
+                best = args
+    if best is not None:
+        return result(*best)
     if np.isfinite(fails["gap"][0]):
         gap, link = fails["gap"]
         raise GraspError(f"grasp: every reachable placement of {what} brings a link too close: at best {link} is "

@@ -245,11 +245,13 @@ def _grasp_cached(cfg: Config, path: Path | None) -> grasp_synthesis.Grasp:
 
 def grasp_for(cfg: Config, path: Path | None = None) -> grasp_synthesis.Grasp:
     """The initial grasp of cfg's object (grasp synthesis). It depends on the object, the
-    grasp settings, the model file and the grasp-matrix length scale alone, and is
+    grasp settings, the model file, the grasp-matrix length scale and whether the gait
+    returns the fingers (the carry preference) alone, and is
     deterministic: computed once per process for each (a frozen Config is its own key).
     Raises grasp_synthesis.GraspError."""
     key = Config(object=cfg.object, grasp=cfg.grasp,
-                 controller=dataclasses.replace(Config().controller, char_length_m=cfg.controller.char_length_m))
+                 controller=dataclasses.replace(Config().controller, char_length_m=cfg.controller.char_length_m),
+                 gait=dataclasses.replace(Config().gait, reposition=cfg.gait.reposition))
     return _grasp_cached(key, None if path is None else Path(path))
 
 

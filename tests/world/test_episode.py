@@ -122,11 +122,11 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
 def test_a_mirrored_task_gives_a_mirrored_result(programs):
     """The default gait turns the object either way: two finger visits (the thumb's and the
     fore finger's) of +5 deg and of -5 deg, the step traced (one compiled program for both),
-    the same noise draws. Both directions hold, the achieved turns mirror each other within
-    presets.ROTATION_TOL_RAD, and both stay within twice the paper's orientation bound: +5 deg
-    meets the bound (0.0073-0.0075 rad), -5 deg does not (0.0145-0.0149 rad: the estimator's
-    belief leaves the vision by 8 mrad during the fore finger's MOVE, and without the
-    estimator this task drops; docs/results.md). On C MuJoCo (the CPU default)."""
+    the same noise draws. Both directions hold and meet the paper's bounds, and the achieved
+    turns mirror each other within presets.ROTATION_TOL_RAD (measured: 0.0068-0.0073 rad at
+    +5 deg, 0.0072-0.0079 rad at -5 deg; with the paper's hand-tuned grasp, grasp.carry_rad = 0,
+    -5 deg missed the bound at 0.0145-0.0151 rad and turned 6 mrad short: its ring finger's
+    knuckle nears its limit carrying that sign). On C MuJoCo (the CPU default)."""
     out = {}
     for sign in (1, -1):
         cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=2",
@@ -135,8 +135,11 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
     for m in out.values():
         assert not m["dropped"].any()
         assert (m["position_error_max_m"] < POSITION_BOUND_M).all()
-        assert (m["orientation_error_max_rad"] < 2 * ORIENTATION_BOUND_RAD).all()
-    assert out[1]["meets_bounds"].all()
+        assert (m["orientation_error_max_rad"] < ORIENTATION_BOUND_RAD).all()
+        assert m["meets_bounds"].all()
     np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"],
                                atol=ROTATION_TOL_RAD)
     np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), 2 * np.radians(5.0), atol=ROTATION_TOL_RAD)
+    # the worst orientation error of each direction within a quarter of the bound of the other's
+    np.testing.assert_allclose(out[-1]["orientation_error_max_rad"], out[1]["orientation_error_max_rad"],
+                               atol=ORIENTATION_BOUND_RAD / 4)

@@ -77,15 +77,56 @@ def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m, friction
     np.testing.assert_allclose(pos_palm, g.object_pos_palm_m, atol=1e-9)
 
 
-def test_synthesis_is_deterministic_and_keeps_the_papers_grasp():
+def _carried_margins(g, kin, turns_rad):
+    """A synthetic carry: the object turned rigidly about its x axis through `turns_rad` in
+    order, the tips following by IK warm-started from the last turn (as the carried fingers
+    follow it); the worst tip miss (m) and joint margin (fraction of a range) at each turn."""
+    lo, hi = np.asarray(kin.ctrl_lower), np.asarray(kin.ctrl_upper)
+    rel, z, out = g.contacts_palm_m - g.object_pos_palm_m, jnp.asarray(g.z_touch), []
+    axis = np.zeros(9)
+    mujoco.mju_quat2Mat(axis, np.asarray(g.object_quat_palm))
+    axis = axis.reshape(3, 3)[:, 0]
+    for t in turns_rad:
+        q, rot = np.zeros(4), np.zeros(9)
+        mujoco.mju_axisAngle2Quat(q, axis, t)
+        mujoco.mju_quat2Mat(rot, q)
+        rot = rot.reshape(3, 3)
+        want = g.object_pos_palm_m + rel @ rot.T + (np.asarray(kin.tip_radius_m)[:, None]
+                                                     - grasp_synthesis.TOUCH_DEPTH_M) * (g.normals_palm @ rot.T)
+        z = kinematics.solve_tip_positions(kin, jnp.asarray(want), z, 300)
+        tips = np.asarray(kinematics.tip_centres(kin, kinematics.joints_from_ctrl(kin, z)))
+        frac = (np.asarray(z) - lo) / (hi - lo)
+        out.append((float(np.linalg.norm(tips - want, axis=1).max()), float(np.minimum(frac, 1 - frac).min())))
+    return out
+
+
+def test_the_default_grasp_carries_a_turn_of_either_sign_off_the_joint_limits():
+    """Where the gait returns the fingers (the default), the 5 cm sphere's grasp carries a
+    rigid turn of grasp.carry_rad either way with every joint grasp.joint_margin inside its
+    limits; the paper's hand-tuned grasp (the seed) puts the ring finger's knuckle on its
+    limit within 8 deg of one sign: what the synthesis now avoids."""
     cfg = _cfg("sphere", 0.05)
+    sc = scene.make_scene(cfg)
+    carry = cfg.grasp.carry_rad
+    ramp = np.linspace(0.0, carry, 8)
+    for turns in (ramp, -ramp):
+        for miss, margin in _carried_margins(sc.grasp, sc.kin, turns):
+            assert miss <= 5e-4 and margin >= cfg.grasp.joint_margin - 1e-3, (turns[-1], miss, margin)
+    assert sc.grasp.margins["carry_margin"] >= cfg.grasp.joint_margin
+    seed = scene.make_scene(_cfg("sphere", 0.05, "gait.preset=paper"))
+    worst = min(margin for turns in (ramp, -ramp) for _, margin in _carried_margins(seed.grasp, seed.kin, turns))
+    assert worst < 0.01
+
+
+def test_synthesis_is_deterministic_and_keeps_the_papers_grasp():
+    cfg = _cfg("sphere", 0.05, "gait.preset=paper")
     scene._grasp_cached.cache_clear()
     a = scene.grasp_for(cfg)
     scene._grasp_cached.cache_clear()
     b = scene.grasp_for(cfg)
     np.testing.assert_array_equal(a.z_touch, b.z_touch)
     np.testing.assert_array_equal(a.object_pos_palm_m, b.object_pos_palm_m)
-    # the 5 cm sphere keeps the hand-tuned grasp the paper's figures were reproduced with
+    # the 5 cm sphere keeps the hand-tuned grasp the paper's figures were reproduced with, in the paper's gait
     np.testing.assert_allclose(a.object_pos_palm_m, grasp_synthesis.SEED_CENTRE_M)
     np.testing.assert_allclose(a.azimuth_rad, grasp_synthesis.pattern(grasp_synthesis.SEED_SPREAD_RAD, 0.0))
 
