@@ -224,6 +224,9 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
 
     model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (other draws: own configs)
     model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
+    # a group's program lives while its chunks run, no longer: a sweep of many groups (drawn
+    # static values) would otherwise hold every compiled program to the end and run out of memory
+    last_todo = {c.group: i for i, c in enumerate(todo)}
     group_progs: dict[int, tuple[runtime.Backend, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
         g = chunk.group
@@ -248,9 +251,12 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
         if n_proc > 1:
             acc = jax.tree.map(lambda a: np.concatenate([a, np.repeat(a[-1:], part - len(a), 0)]), acc)
             acc = _gather_parts(acc, len(pairs), part)
+        run_cfg = prog.cfg
+        if last_todo[g] == n_chunk:
+            del group_progs[g], prog
         if not leader:  # only the first process writes the store
             continue
-        m = metrics(acc, prog.cfg)
+        m = metrics(acc, run_cfg)
         df = _episode_rows(spec, pts, cfgs, axis_keys, pairs, ep_cfgs, no_grasp=False)
         if spec.randomize:  # each episode's drawn values, with its row
             df = _with_draws(df, spec, drawn)

@@ -155,3 +155,38 @@ def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_count
     assert "link" in manifest["no_grasp"]["5"] and "mf_middle" in manifest["no_grasp"]["5"]
     assert manifest["compile_groups"] == 1  # C MuJoCo: every episode steps its own MjModel, one program
     assert any(p.name == "shapes.png" for p in plot_sweep(out))
+
+
+def test_a_finished_groups_program_is_released_before_the_next_is_built(tmp_path, sweep_reference, programs,
+                                                                        monkeypatch):
+    """A sweep holds a compile group's program only while that group's chunks run: one of many
+    groups (drawn latencies, orders) would otherwise keep every compiled program to the end
+    and run the process out of memory. Each group here gets a fresh handle onto the
+    reference's compiled program (no new compile); what is checked is that the sweep drops the
+    first group's handle before it asks for the second's, and every handle by the end."""
+    import gc
+    import weakref
+
+    from mjx_regrasp.backends import runtime
+
+    shared = runtime.program([sweep.point_config(tiny_spec(), {"controller.kp_pos": 0.5})], 2, False, programs)
+
+    class Handle:  # the compiled program behind a new object, as a fresh build would be
+        def __getattr__(self, name):
+            return getattr(shared, name)
+
+    handles = []
+
+    def program(variants, *args, **kw):
+        gc.collect()
+        alive = [h() is not None for h in handles]
+        assert not any(alive), f"a finished group's program is still held when the next is built: {alive}"
+        h = Handle()
+        handles.append(weakref.ref(h))
+        return h
+
+    monkeypatch.setattr(sweep.runtime, "program", program)
+    spec = tiny_spec(grid=[{"key": "gait.order", "values": [["rf", "mf", "ff", "th"], ["rf", "ff", "mf", "th"]]}])
+    sweep.run_sweep(spec, tmp_path / "s", progress=False)
+    gc.collect()
+    assert len(handles) == 2 and all(h() is None for h in handles)
