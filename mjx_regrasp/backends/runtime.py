@@ -29,6 +29,11 @@ from mjx_regrasp.world.params import Params
 from mjx_regrasp.world.scene import resolve_impl
 
 BUILDERS = {"jax": mjx.build_stacked, "warp": mjx.build_single, "mujoco": c_mujoco.build}
+# the most programs a `programs` cache keeps, the least recently used going first: each compiled
+# program holds its own memory mappings (about 1,600 for the C MuJoCo controller on the CPU), and
+# Linux gives a process 65,530 (vm.max_map_count); past about 38 programs LLVM cannot map the
+# next one ("Cannot allocate memory") while RAM is free
+MAX_KEPT = 16
 
 
 def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: int | None = None,
@@ -44,8 +49,8 @@ def program_key(variants: list[Config], padded: int, with_log: bool, n_devices: 
 def program(variants: list[Config], padded: int, with_log: bool, programs: dict | None = None,
             randomized: tuple = ()) -> Backend:
     """programs[key] if a program with the same key was built before, else a new one from its
-    backend's builder (kept in `programs` when it is a dict). `sim.impl = "auto"` is resolved
-    here at the latest."""
+    backend's builder (kept in `programs` when it is a dict, at most MAX_KEPT of them). `sim.impl
+    = "auto"` is resolved here at the latest."""
     variants = [resolve_impl(c) for c in variants]
     if variants[0].sim.impl == "mujoco":
         padded = None  # any batch: the controller runs in fixed blocks
@@ -53,8 +58,11 @@ def program(variants: list[Config], padded: int, with_log: bool, programs: dict 
     prog = None if programs is None else programs.get(key)
     if prog is None:
         prog = BUILDERS[variants[0].sim.impl](variants, padded, with_log, randomized)
-        if programs is not None:
-            programs[key] = prog
+    if programs is not None:
+        programs.pop(key, None)
+        while len(programs) >= MAX_KEPT:
+            programs.pop(next(iter(programs)))
+        programs[key] = prog  # the newest last
     return prog
 
 

@@ -421,10 +421,9 @@ class _Used(dict):
 def keep_used(programs: dict | None, run: Callable[[dict | None], Any]) -> Any:
     """run(cache) with `programs`, which keeps afterwards only the programs that this run used.
     Each iteration draws new objects and static values, so most of its programs are its own:
-    kept for good they pile up. Each holds its own memory mappings (a process's count grew
-    from 2,400 to 7,700 over its first few), and a CPU tune of four iterations died in its
-    validation with LLVM unable to map memory while RAM was free: most likely Linux's limit of
-    65,530 mappings."""
+    kept for good they pile up. Each holds about 1,600 memory mappings of the 65,530 Linux
+    gives a process (runtime.MAX_KEPT bounds any cache), so what another iteration will not
+    use goes at once."""
     if programs is None:
         return run(None)
     cache = _Used(programs)

@@ -73,3 +73,31 @@ def test_the_persistent_cache_keeps_the_grasp_ik(tmp_path):
     names = os.listdir(tmp_path / "cache")
     for program in ("jit__solve_batch", "jit__tips_batch", "jit__set_closure"):
         assert any(n.startswith(program) for n in names), (program, names)
+
+
+def test_a_program_cache_keeps_the_most_recently_used_few(monkeypatch):
+    """A notebook, a tune or its validation over many static values (latencies, cycle counts)
+    keeps at most runtime.MAX_KEPT programs, the least recently used going first: each
+    compiled program holds about 1,600 memory mappings and a process may have 65,530, so a
+    cache that kept every program stopped the process near 40. A hit keeps its program (no
+    new build) and makes it the newest."""
+    built = []
+
+    def build(variants, padded, with_log, randomized=()):
+        built.append(variants[0].gait.cycles)
+        return object()
+
+    monkeypatch.setitem(runtime.BUILDERS, "mujoco", build)
+    cfgs = [load_config(overrides=["sim.impl=mujoco", f"gait.cycles={n}"]) for n in range(1, runtime.MAX_KEPT + 4)]
+    programs = {}
+    first = runtime.program([cfgs[0]], 8, False, programs)
+    for c in cfgs[1:runtime.MAX_KEPT]:
+        runtime.program([c], 8, False, programs)
+    assert len(programs) == runtime.MAX_KEPT
+    assert runtime.program([cfgs[0]], 8, False, programs) is first  # a hit: no build, now the newest
+    for c in cfgs[runtime.MAX_KEPT:]:
+        runtime.program([c], 8, False, programs)
+    assert len(programs) == runtime.MAX_KEPT and len(built) == len(cfgs)
+    assert runtime.program([cfgs[0]], 8, False, programs) is first  # kept: it was used recently
+    runtime.program([cfgs[1]], 8, False, programs)  # the oldest unused: built again
+    assert built[-1] == 2 and len(built) == len(cfgs) + 1
