@@ -225,7 +225,8 @@ def _run_sweep(spec: SweepSpec, out: Path, resume: bool, progress: bool, after_c
     model_axes = randomize.model_axes(spec.randomize)  # drawn model fields (other draws: own configs)
     model_cols = [i for i, a in enumerate(spec.randomize) if a in model_axes]
     # a group's program lives while its chunks run, no longer: a sweep of many groups (drawn
-    # static values) would otherwise hold every compiled program to the end and run out of memory
+    # static values) would otherwise hold every compiled program to the end and run the process
+    # out of memory mappings (runtime.MAX_KEPT says why)
     last_todo = {c.group: i for i, c in enumerate(todo)}
     group_progs: dict[int, tuple[runtime.Backend, dict]] = {}
     for n_chunk, chunk in enumerate(todo):
