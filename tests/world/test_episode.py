@@ -1,6 +1,8 @@
-"""The controller closed with MJX physics: episodes hold the sphere through a whole gait
-cycle with the paper's noise and meet the paper's error bounds; C MuJoCo driven by the same
-controller reaches the same outcome."""
+"""The controller closed with the physics over a whole gait cycle: episodes hold the sphere
+with the paper's noise and meet the paper's error bounds, on C MuJoCo (the CPU default).
+The MJX backends' closed loop is held to C MuJoCo's episode by episode in
+tests/backends/test_sweep_backends.py; MJX's batching (an episode's values depend on its
+index alone) in tests/world/test_rollout.py."""
 
 import jax
 import jax.numpy as jnp
@@ -8,18 +10,26 @@ import numpy as np
 import pytest
 from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
 
-from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import load_config
 from mjx_regrasp.controller import gait
 from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul
 from mjx_regrasp.study import experiments
-from mjx_regrasp.world.episode import Episode, metrics, rotation_about_x
+from mjx_regrasp.world.episode import rotation_about_x
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 
-def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
-    m, log = mjx_batch
+@pytest.fixture(scope="module")
+def paper_batch(programs):
+    """Two episodes of the paper's setup (its gait, one gait cycle, its tactile and force
+    noise) with their logs, on C MuJoCo: (config, metrics, log)."""
+    cfg = load_config(overrides=["sim.impl=mujoco", "gait.preset=paper"])
+    m, log, _ = experiments.run_batch(cfg, 2, programs=programs)
+    return cfg, m, log
+
+
+def test_episodes_hold_rotate_and_meet_the_papers_bounds(paper_batch):
+    cfg, m, log = paper_batch
     assert not m["dropped"].any() and not m["diverged"].any()
     target = 4 * cfg.gait.rotation_step_rad
     np.testing.assert_allclose(m["rotation_achieved_rad"], target, atol=ROTATION_TOL_RAD)
@@ -34,34 +44,17 @@ def test_mjx_episodes_hold_rotate_and_meet_the_papers_bounds(cfg, mjx_batch):
     assert 0.07 < resid[on].std() < 0.13
 
 
-def test_on_mjx_an_episode_does_not_depend_on_its_batch_mates_at_one_program_shape(cfg, mjx_batch, programs):
-    """What holds on MJX (the whole episode one vmapped program of the chunk's shape): within
-    a program of one shape an episode's values do not depend on its position or on the other
-    episodes (here the fixture's two episodes in the other order, bit for bit). Across shapes
-    (chunk sizes, device counts) they agree within float32's tolerances only
-    (tests/backends/test_sweep_backends.py)."""
-    m, _ = mjx_batch
+def test_an_episode_does_not_depend_on_its_batch_mates(paper_batch, programs):
+    """The same two episodes in the other order, through the same program: bit for bit (the
+    controller runs in blocks of one shape; other batch and chunk sizes: tests/study/test_sweep.py)."""
+    cfg, m, _ = paper_batch
     swapped, _, _ = experiments.run_batch(cfg, episodes=[1, 0], programs=programs)
     for k, v in m.items():
         np.testing.assert_array_equal(swapped[k][::-1], v, err_msg=k)
 
 
-def test_c_mujoco_reaches_the_same_outcome(cfg, scene, params, mjx_batch):
-    """The C MuJoCo cross-check: the same controller functions driving mujoco.mj_step in a
-    sequential loop reach the MJX episode's outcome."""
-    m_mjx, _ = mjx_batch
-    final, _ = c_mujoco.run_episode(Episode(scene, cfg), 0, params, block=1)
-    m = metrics(final, cfg)
-    assert not bool(m["dropped"]) and not bool(m["diverged"])
-    assert float(m["rotation_achieved_rad"]) == pytest.approx(float(m_mjx["rotation_achieved_rad"][0]),
-                                                               abs=ROTATION_TOL_RAD)
-    assert float(m["position_error_max_m"]) < POSITION_BOUND_M
-    assert float(m["orientation_error_max_rad"]) < ORIENTATION_BOUND_RAD
-    assert int(m["regrasps_completed"]) == 4
-
-
-def test_exploring_finger_keeps_the_touch_force(cfg, mjx_batch):
-    _, log = mjx_batch
+def test_exploring_finger_keeps_the_touch_force(paper_batch):
+    cfg, _, log = paper_batch
     sel = log["phase"] == gait.EXPLORE
     act = log["active"][sel]
     true_f = np.take_along_axis(log["true_force_n"][sel], act[:, None], 1)[:, 0]
@@ -71,20 +64,20 @@ def test_exploring_finger_keeps_the_touch_force(cfg, mjx_batch):
     assert (log["in_contact"][sel][np.arange(act.size), act]).mean() > 0.8
 
 
-def test_both_branches_of_the_hierarchy_occur_in_a_default_gait_cycle(mjx_batch):
+def test_both_branches_of_the_hierarchy_occur_in_a_default_gait_cycle(paper_batch):
     """explore.stability_threshold (relative phi_s) is chosen so that the hierarchical
     objective follows phi_s on some exploring cycles and phi_m on others."""
-    m, log = mjx_batch
+    _, m, log = paper_batch
     frac = m["stability_branch_fraction"]
     assert 0.0 < frac.mean() < 1.0
     sel = log["phase"] == gait.EXPLORE
     assert log["stability_branch"][sel].any() and not log["stability_branch"][sel].all()
 
 
-def test_the_estimate_is_scored_against_the_truth(mjx_batch):
+def test_the_estimate_is_scored_against_the_truth(paper_batch):
     """The estimator's error is reported (exact vision at the defaults: it follows the frames
     closely) and the pose error stays the truth's against the commanded motion."""
-    m, log = mjx_batch
+    _, m, _ = paper_batch
     assert (m["estimate_pos_error_max_m"] > 0).all() and (m["estimate_rot_error_max_rad"] > 0).all()
     assert (m["estimate_rot_error_rms_rad"] <= m["estimate_rot_error_max_rad"]).all()
     assert (m["estimate_rot_error_max_rad"] < ORIENTATION_BOUND_RAD / 2).all()
@@ -107,8 +100,7 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     holds the sphere within both of the paper's bounds (without it, the same noise drops
     98.6 % of such episodes; over a whole gait cycle 63/64 episodes meet both,
     docs/results.md; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
-    On C MuJoCo (the CPU default; the estimator and controller are the same program, and
-    MJX's closed loop is tested above)."""
+    On C MuJoCo (the CPU default; the estimator and controller are the same program on MJX)."""
     cfg = load_config(overrides=["sim.impl=mujoco", "gait.preset=paper", "gait.max_visits=1",
                                  "noise.object_pos_std_m=0.001", "noise.object_rot_std_rad=0.01"])
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
