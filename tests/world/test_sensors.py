@@ -1,6 +1,7 @@
 """Tactile, vision and joint readings against C MuJoCo, and the noise model's statistics."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -122,9 +123,14 @@ def test_no_contact_without_noise_reads_zero(free_state, observe_fn):
     assert float(jnp.abs(obs.normal_force_n).max()) == 0.0
 
 
-def _noise_batch(scene, d, noise, n=N_KEYS, seed=0):
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    return jax.jit(jax.vmap(lambda k: read(scene, d, k, noise)))(keys)
+@functools.cache
+def _batch_fn(scene):
+    """read over a batch of keys, the state and noise as arguments: one compile for every call."""
+    return jax.jit(jax.vmap(lambda d, k, noise: read(scene, d, k, noise), in_axes=(None, 0, None)))
+
+
+def _noise_batch(scene, d, noise, seed=0):
+    return _batch_fn(scene)(d, jax.random.split(jax.random.PRNGKey(seed), N_KEYS), noise)
 
 
 def test_contact_presence_comes_from_the_measured_force(scene, free_state, mjx_state):
@@ -142,7 +148,7 @@ def test_contact_presence_comes_from_the_measured_force(scene, free_state, mjx_s
     assert abs(on.mean() - p) < 4 * np.sqrt(p * (1 - p) / on.size)
     pos = np.asarray(free.contact_pos_m)
     assert np.all(np.abs(pos[~on]) == 0.0) and np.all(np.linalg.norm(pos[on], axis=-1) > 0)
-    held = _noise_batch(scene, mjx_state, section_from_config(noise), n=200)
+    held = _noise_batch(scene, mjx_state, section_from_config(noise))
     assert bool(jnp.all(held.in_contact))
 
 
