@@ -17,10 +17,6 @@ TINY = [MJX_JAX, PAPER_GAIT, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.
         "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
 TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
 
-# a notebook-sized episode: one visit with a longer move and exploration (150 cycles)
-SHORT = [MJX_JAX, PAPER_GAIT, "episode.batch=2", "gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20",
-         "gait.relax_cycles=20", "gait.move_cycles=30", "explore.max_cycles=40", "gait.regrip_cycles=20"]
-
 # the paper's bounds and what a held, rotated episode must show (tests of whole episodes)
 POSITION_BOUND_M = 1e-3  # the paper: < 0.1 cm
 ORIENTATION_BOUND_RAD = 0.01  # the paper: < 0.01 rad

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from presets import SHORT, TINY_BASE
+from presets import TINY, TINY_BASE
 
 from mjx_regrasp.backends import runtime
 from mjx_regrasp.config import load_config
@@ -22,12 +22,12 @@ def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results()
     on a CPU (runtime's cache does not depend on the backend; the MJX programs' reuse is
     test_sweep's one-compile and resume tests)."""
     programs = {}
-    short = SHORT + ["sim.impl=mujoco"]
-    m_a, _, _ = experiments.run_batch(load_config(overrides=short), programs=programs)
-    soft = load_config(overrides=short + ["controller.kp_pos=0.4"])
-    m_b, _, _ = experiments.run_batch(soft, programs=programs)
+    tiny = TINY + ["sim.impl=mujoco"]  # the reference sweep's program (tests/conftest.py)
+    m_a, _, _ = experiments.run_batch(load_config(overrides=tiny), 2, programs=programs)
+    soft = load_config(overrides=tiny + ["controller.kp_pos=0.4"])
+    m_b, _, _ = experiments.run_batch(soft, 2, programs=programs)
     assert len(programs) == 1
-    m_fresh, _, _ = experiments.run_batch(soft)
+    m_fresh, _, _ = experiments.run_batch(soft, 2)
     for k in m_b:
         np.testing.assert_array_equal(m_b[k], m_fresh[k], err_msg=k)
     assert not np.array_equal(m_a["orientation_error_max_rad"], m_b["orientation_error_max_rad"])
