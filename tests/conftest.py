@@ -36,7 +36,7 @@ def pytest_collection_modifyitems(config, items):
 @pytest.fixture(scope="session")
 def cfg():
     """The default config on MJX-JAX (the default sim.impl, auto, is C MuJoCo on a CPU) with the
-    paper's gait (R, M, F, T, no RETURN): the whole-episode tests hold it to the paper's bounds."""
+    paper's gait (R, M, F, T, no RETURN): the config of the MJX scene fixtures below."""
     return load_config(overrides=["sim.impl=jax", "gait.preset=paper"])
 
 
@@ -80,16 +80,6 @@ def warp_scene():
     from mjx_regrasp.world import scene as scene_mod
 
     return scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
-
-
-@pytest.fixture(scope="session")
-def mjx_batch(cfg, programs):
-    """Two default episodes (one gait cycle, the paper's noise) in MJX, with their logs:
-    shared by the episode tests and the C MuJoCo cross-check."""
-    from mjx_regrasp.study import experiments
-
-    m, log, _ = experiments.run_batch(cfg, 2, programs=programs)
-    return m, log
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,6 @@
 """The same controller functions driving C MuJoCo (mujoco.mj_step) in a sequential loop:
-the multi-cycle regrasping beyond the paper. The cross-check of the MJX episodes by this
-driver is in tests/test_episode.py, beside the MJX episodes it compares with."""
+the multi-cycle regrasping beyond the paper. The MJX backends' episodes are held to this
+driver's in tests/backends/test_sweep_backends.py."""
 
 import numpy as np
 import pytest

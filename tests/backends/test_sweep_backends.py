@@ -30,8 +30,7 @@ def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_
     (same configs; other code path, backend and mesh) to the chunk tolerances, episode by
     episode; another radius or eta changes the episodes
     (identical inputs in one vmap would give identical lanes). One test for both, since each
-    costs an MJX-JAX compile of about a minute on 2 cores; MJX-JAX's plain program is the
-    episode tests' (tests/test_episode.py)."""
+    costs an MJX-JAX compile of about a minute on 2 cores."""
     ref, _ = sweep_reference
     ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)  # the reference's point at this gain
     grid = [{"key": "controller.kp_pos", "values": [KP_POS]},
