@@ -27,6 +27,18 @@ def params():
     return PARAMS
 
 
+_STEPS = {}
+
+
+def _step(spec, kin):
+    """jit(Controller(spec).step) with the cycle and key as arguments, one compile per spec for
+    the module's tests (each costs seconds on 2 cores)."""
+    if spec not in _STEPS:
+        ctl = controller_mod.Controller(spec, kin)
+        _STEPS[spec] = jax.jit(lambda c, o, t, k: ctl.step(c, o, t, k, PARAMS))
+    return _STEPS[spec]
+
+
 def test_controller_step_jit_vmap_consistency(hand, params):
     kin, z0, clean = hand
     ctl = controller_mod.Controller(SPEC, kin)
@@ -35,16 +47,16 @@ def test_controller_step_jit_vmap_consistency(hand, params):
     carry = jax.vmap(lambda o: ctl.init(z0, o, params))(obs)
     t = jnp.asarray(SPEC.gait.fixed_cycles + SPEC.gait.settle_cycles + 3)  # relaxing R
     batched = jax.jit(jax.vmap(lambda c, o: ctl.step(c, o, t, keys[0], params)))(carry, obs)
-    single = jax.jit(lambda c, o: ctl.step(c, o, t, keys[0], params))  # one compile for the three
+    single = _step(SPEC, kin)  # one compile for the three
     for i in range(3):
-        one = single(jax.tree.map(lambda x, i=i: x[i], carry), jax.tree.map(lambda x, i=i: x[i], obs))
+        one = single(jax.tree.map(lambda x, i=i: x[i], carry), jax.tree.map(lambda x, i=i: x[i], obs), t, keys[0])
         np.testing.assert_allclose(np.asarray(batched[1][i]), np.asarray(one[1]), atol=1e-6)
     # different noise, different commands
     assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))
 
 
 def _fixed_phase(ctl, z0, params, obs, jumps):
-    step = jax.jit(lambda c, o, t, k: ctl.step(c, o, t, k, params))
+    step = _step(ctl.spec, ctl.kin)
     clean = noisy = ctl.init(z0, obs, params)
     frames = []
     for t in range(ctl.spec.gait.fixed_cycles):
@@ -65,7 +77,7 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
     kin, z0, clean = hand
     jumps = 1e-3 * jax.random.normal(jax.random.PRNGKey(2), (30, 3))
     for enabled in (False, True):
-        ctl = controller_mod.Controller(ControllerSpec(estimator=EstimatorConfig(enabled=enabled)), kin)
+        ctl = controller_mod.Controller(dataclasses.replace(SPEC, estimator=EstimatorConfig(enabled=enabled)), kin)
         obs = noisy(clean, jax.random.PRNGKey(1))
         step, held, z_held, o, frames = _fixed_phase(ctl, z0, params, obs, jumps)
         ref = frames.mean(0) if enabled else frames[-1]
@@ -87,7 +99,8 @@ def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params):
     out = {}
     for name, c in (("gated", SPEC), ("every", every)):
         ctl = controller_mod.Controller(c, kin)
-        step = jax.jit(lambda ca, o, t, ctl=ctl: ctl.step(ca, o, t, jax.random.PRNGKey(0), params))
+        f = _step(c, kin)
+        step = lambda ca, o, t, f=f: f(ca, o, t, jax.random.PRNGKey(0))  # noqa: E731
         sch = ctl.schedule
         move = sch.fixed + sch.settle + sch.relax + 2  # the first visit's MOVE, not a logged cycle
         explore = sch.fixed + sch.settle + sch.relax + sch.move + sch.ret + 2
