@@ -131,16 +131,20 @@ def pattern(spread_rad: float, offset_rad: float) -> np.ndarray:
 def contacts(cfg: Config, azimuth_rad, quat, elevation_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Surface points relative to the object centre and outward normals (4, 3), palm frame,
     along the azimuth directions, for the object at orientation `quat` (palm <- object)."""
-    rot = _rotation(tuple(np.asarray(quat, float)), jax.config.jax_enable_x64)
+    rot = _rotation(quat)
     p, n = objects.surface(cfg.object, directions(azimuth_rad, elevation_rad) @ rot)
     return p @ rot.T, n @ rot.T
 
 
-@functools.lru_cache(maxsize=256)
-def _rotation(quat: tuple[float, ...], x64: bool) -> np.ndarray:
+def _rotation(quat) -> np.ndarray:
     """The rotation matrix of a quaternion (normalised here), read-only, as quat_to_mat gives
-    it at JAX's precision `x64`: the search asks for the same few orientations thousands of
+    it at JAX's current precision: the search asks for the same few orientations thousands of
     times, and each JAX dispatch costs milliseconds."""
+    return _cached_rotation(tuple(np.asarray(quat, float)), jax.config.jax_enable_x64)
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_rotation(quat: tuple[float, ...], x64: bool) -> np.ndarray:
     q = np.asarray(quat)
     rot = np.asarray(quat_to_mat(jnp.asarray(q / np.linalg.norm(q))), float)
     rot.flags.writeable = False
@@ -220,7 +224,7 @@ def reach(kin: kinematics.HandKinematics, targets: np.ndarray,
 def carried(points: np.ndarray, normals: np.ndarray, quat, turn_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """Contacts (relative to the object centre) and normals (..., 4, 3), palm frame, after the
     object at `quat` (palm <- object) turns rigidly by `turn_rad` about its x axis."""
-    axis = _rotation(tuple(np.asarray(quat, float)), jax.config.jax_enable_x64)[:, 0]
+    axis = _rotation(quat)[:, 0]
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
     rot = np.eye(3) + math.sin(turn_rad) * k + (1.0 - math.cos(turn_rad)) * (k @ k)  # Rodrigues
     return points @ rot.T, normals @ rot.T

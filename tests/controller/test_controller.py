@@ -27,19 +27,21 @@ def params():
     return PARAMS
 
 
-_STEPS = {}
+@pytest.fixture(scope="module")
+def step_of(hand):
+    """(spec, params) -> step(carry, obs, t, key) of Controller(spec) on the stored hand, jitted
+    once per spec for the module's tests (each compile costs seconds on 2 cores)."""
+    steps = {}
+
+    def of(spec, params):
+        if spec not in steps:
+            steps[spec] = jax.jit(controller_mod.Controller(spec, hand[0]).step)
+        return lambda c, o, t, k, f=steps[spec]: f(c, o, t, k, params)
+
+    return of
 
 
-def _step(spec, kin):
-    """jit(Controller(spec).step) with the cycle and key as arguments, one compile per spec for
-    the module's tests (each costs seconds on 2 cores)."""
-    if spec not in _STEPS:
-        ctl = controller_mod.Controller(spec, kin)
-        _STEPS[spec] = jax.jit(lambda c, o, t, k: ctl.step(c, o, t, k, PARAMS))
-    return _STEPS[spec]
-
-
-def test_controller_step_jit_vmap_consistency(hand, params):
+def test_controller_step_jit_vmap_consistency(hand, params, step_of):
     kin, z0, clean = hand
     ctl = controller_mod.Controller(SPEC, kin)
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
@@ -47,7 +49,7 @@ def test_controller_step_jit_vmap_consistency(hand, params):
     carry = jax.vmap(lambda o: ctl.init(z0, o, params))(obs)
     t = jnp.asarray(SPEC.gait.fixed_cycles + SPEC.gait.settle_cycles + 3)  # relaxing R
     batched = jax.jit(jax.vmap(lambda c, o: ctl.step(c, o, t, keys[0], params)))(carry, obs)
-    single = _step(SPEC, kin)  # one compile for the three
+    single = step_of(SPEC, params)  # one compile for the three
     for i in range(3):
         one = single(jax.tree.map(lambda x, i=i: x[i], carry), jax.tree.map(lambda x, i=i: x[i], obs), t, keys[0])
         np.testing.assert_allclose(np.asarray(batched[1][i]), np.asarray(one[1]), atol=1e-6)
@@ -55,8 +57,8 @@ def test_controller_step_jit_vmap_consistency(hand, params):
     assert not np.allclose(np.asarray(batched[1][0]), np.asarray(batched[1][1]))
 
 
-def _fixed_phase(ctl, z0, params, obs, jumps):
-    step = _step(ctl.spec, ctl.kin)
+def _fixed_phase(ctl, z0, params, obs, jumps, step_of):
+    step = step_of(ctl.spec, params)
     clean = noisy = ctl.init(z0, obs, params)
     frames = []
     for t in range(ctl.spec.gait.fixed_cycles):
@@ -68,7 +70,7 @@ def _fixed_phase(ctl, z0, params, obs, jumps):
     return step, noisy, z_noisy, o, np.array(frames)
 
 
-def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_fixed(hand, params):
+def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_fixed(hand, params, step_of):
     """In the fixed phase the servo targets follow the force loop alone: a tracked pose that
     jumps by a millimetre every cycle changes nothing. Without the estimator the reference
     pose for the manipulation is the reading at release (before, eq. 1 integrated the
@@ -79,7 +81,7 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
     for enabled in (False, True):
         ctl = controller_mod.Controller(dataclasses.replace(SPEC, estimator=EstimatorConfig(enabled=enabled)), kin)
         obs = noisy(clean, jax.random.PRNGKey(1))
-        step, held, z_held, o, frames = _fixed_phase(ctl, z0, params, obs, jumps)
+        step, held, z_held, o, frames = _fixed_phase(ctl, z0, params, obs, jumps, step_of)
         ref = frames.mean(0) if enabled else frames[-1]
         np.testing.assert_allclose(np.asarray(ctl.reference(held)[0]), ref, atol=1e-6)
         # released: the next cycle's eq. 1 acts on the error against that reference
@@ -89,7 +91,7 @@ def test_tracking_noise_does_not_wind_up_the_servo_targets_while_the_object_is_f
         assert not np.allclose(np.asarray(z_next), np.asarray(z_held))
 
 
-def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params):
+def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params, step_of):
     """The grasp quality and sigma_min are skipped on cycles that neither explore, hold nor
     log: the servo targets are those of a controller that computes them every cycle
     (log_every = 1), and only the skipped fields read 0."""
@@ -99,7 +101,7 @@ def test_phase_gated_blocks_change_nothing_but_the_unlogged_info(hand, params):
     out = {}
     for name, c in (("gated", SPEC), ("every", every)):
         ctl = controller_mod.Controller(c, kin)
-        f = _step(c, kin)
+        f = step_of(c, params)
         step = lambda ca, o, t, f=f: f(ca, o, t, jax.random.PRNGKey(0))  # noqa: E731
         sch = ctl.schedule
         move = sch.fixed + sch.settle + sch.relax + 2  # the first visit's MOVE, not a logged cycle

@@ -44,15 +44,6 @@ def test_episodes_hold_rotate_and_meet_the_papers_bounds(paper_batch):
     assert 0.07 < resid[on].std() < 0.13
 
 
-def test_an_episode_does_not_depend_on_its_batch_mates(paper_batch, programs):
-    """The same two episodes in the other order, through the same program: bit for bit (the
-    controller runs in blocks of one shape; other batch and chunk sizes: tests/study/test_sweep.py)."""
-    cfg, m, _ = paper_batch
-    swapped, _, _ = experiments.run_batch(cfg, episodes=[1, 0], programs=programs)
-    for k, v in m.items():
-        np.testing.assert_array_equal(swapped[k][::-1], v, err_msg=k)
-
-
 def test_exploring_finger_keeps_the_touch_force(paper_batch):
     cfg, _, log = paper_batch
     sel = log["phase"] == gait.EXPLORE

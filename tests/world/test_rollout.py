@@ -23,13 +23,11 @@ def test_an_episode_of_a_batch_depends_on_its_index_alone(scene):
     (tests/backends/test_sweep_backends.py)."""
     batched = rollout.make_batched_hold(scene, FIXED, HOLD, SEED)
     d0 = scene_mod.reset(scene, BATCH)
-    leaves = lambda order: [np.asarray(x) for x in jax.tree.leaves(batched(d0, jnp.asarray(order)))]  # noqa: E731
-    ref = leaves([0, 1, 2, 3])
-    for order in ([2, 3, 1, 0], [1, 1, 1, 1]):
-        for a, b in zip(ref, leaves(order)):
-            np.testing.assert_array_equal(a[order], b)
-    # different episodes got different noise on the same physics
     trace = batched(d0, jnp.arange(BATCH))
+    for order in ([2, 3, 1, 0], [1, 1, 1, 1]):
+        for a, b in zip(jax.tree.leaves(trace), jax.tree.leaves(batched(d0, jnp.asarray(order)))):
+            np.testing.assert_array_equal(np.asarray(a)[order], np.asarray(b))
+    # different episodes got different noise on the same physics
     assert not np.allclose(np.asarray(trace.obs.contact_pos_m[0]), np.asarray(trace.obs.contact_pos_m[1]))
     np.testing.assert_array_equal(np.asarray(trace.true_force_n[0]), np.asarray(trace.true_force_n[1]))
 

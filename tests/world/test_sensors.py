@@ -129,8 +129,8 @@ def _batch_fn(scene):
     return jax.jit(jax.vmap(lambda d, k, noise: read(scene, d, k, noise), in_axes=(None, 0, None)))
 
 
-def _noise_batch(scene, d, noise, seed=0):
-    return _batch_fn(scene)(d, jax.random.split(jax.random.PRNGKey(seed), N_KEYS), noise)
+def _noise_batch(scene, d, noise):
+    return _batch_fn(scene)(d, jax.random.split(jax.random.PRNGKey(0), N_KEYS), noise)
 
 
 def test_contact_presence_comes_from_the_measured_force(scene, free_state, mjx_state):
