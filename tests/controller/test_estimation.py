@@ -3,6 +3,8 @@ turns the object while its tips see only part of the turn (creep), vision with n
 rate and latency. What is asserted is what estimation.py documents: it converges, its error
 stays bounded, the creep factor is learned, a constant vision bias is not observable."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -40,26 +42,24 @@ def _world(seed, pos_std, rot_std, bias_pos=(0.0, 0.0, 0.0), bias_rot=(0.0, 0.0,
     p0 = np.array([0.01, -0.04, 0.126])
     q0 = np.array([0.5, 0.5, 0.5, 0.5])
     axis = np.array([0.0, 1.0, 0.0])
-    true_p, true_q, tips, frames_p, frames_q, fresh = [], [], [], [], [], []
-    captured = []
-    for t in range(CYCLES):
-        th = _turn(t)
-        slip = quat_from_rotvec(jnp.asarray(np.asarray(slip_rad) * max(t - HELD, 0)))
-        q = np.asarray(quat_mul(slip, quat_mul(quat_from_rotvec(jnp.asarray(axis * th)), jnp.asarray(q0))))
-        true_p.append(p0)
-        true_q.append(q)
-        r_tip = np.asarray(quat_to_mat(quat_from_rotvec(jnp.asarray(axis * th * TIP_SHARE))))
-        tips.append(p0 + TIPS_LOCAL @ r_tip.T)
-        zp = p0 + bias_pos + pos_std * rng.standard_normal(3)
-        noise_rot = quat_from_rotvec(jnp.asarray(bias_rot + rot_std * rng.standard_normal(3)))
-        zq = np.asarray(quat_mul(jnp.asarray(q), noise_rot))
-        captured.append((zp, zq, t % rate_every == 0))
-        zp, zq, new = captured[max(t - latency, 0)]
-        new = new and t >= latency
-        last = (frames_p[-1], frames_q[-1]) if frames_p else (zp, zq)
-        frames_p.append(zp if new else last[0])
-        frames_q.append(zq if new else last[1])
-        fresh.append(new or t == 0)
+    t = np.arange(CYCLES)
+    th = _turn(t)[:, None]
+    # every cycle at once (one call per function: eager calls cycle by cycle cost seconds)
+    slip = quat_from_rotvec(jnp.asarray(np.asarray(slip_rad) * np.maximum(t - HELD, 0)[:, None]))
+    true_q = np.asarray(quat_mul(slip, quat_mul(quat_from_rotvec(jnp.asarray(axis * th)), jnp.asarray(q0))))
+    true_p = np.tile(p0, (CYCLES, 1))
+    r_tip = np.asarray(quat_to_mat(quat_from_rotvec(jnp.asarray(axis * th * TIP_SHARE))))
+    tips = p0 + np.einsum("kj,tij->tki", TIPS_LOCAL, r_tip)
+    draws = rng.standard_normal((CYCLES, 2, 3))  # per cycle: position, then rotation noise
+    zp = p0 + bias_pos + pos_std * draws[:, 0]
+    zq = np.asarray(quat_mul(jnp.asarray(true_q), quat_from_rotvec(jnp.asarray(bias_rot + rot_std * draws[:, 1]))))
+    frames_p, frames_q, fresh = [], [], []
+    for i in t:
+        j = max(i - latency, 0)  # the frame captured `latency` cycles ago
+        new = j % rate_every == 0 and i >= latency
+        frames_p.append(zp[j] if new or not frames_p else frames_p[-1])
+        frames_q.append(zq[j] if new or not frames_q else frames_q[-1])
+        fresh.append(new or i == 0)
     return (np.array(true_p), np.array(true_q), np.array(tips), np.array(frames_p), np.array(frames_q),
             np.array(fresh))
 
@@ -84,15 +84,25 @@ def _run(world, overrides=(), latency=0, creep_factors=True):
                       object_pos_m=jnp.asarray(fp), object_quat=jnp.asarray(fq), vision_fresh=jnp.asarray(fresh),
                       joint_pos_rad=jnp.zeros((CYCLES, 17)))
     s0 = estimation.init(jax.tree.map(lambda x: x[0], obs), p, latency)
+    return _filter(cfg.estimator)(s0, p, obs, jnp.asarray(tips))
+
+
+@functools.cache
+def _filter(est: EstimatorConfig):
+    """The filter over the synthetic world, compiled once per estimator config (the world,
+    its initial state and the params are arguments): the tests share a handful of programs."""
     valid = jnp.array([True, True, True, False])  # three passive fingers
 
-    def body(s, x):
-        o, pts, t = x
-        holding = t < HELD
-        s = estimation.step(cfg.estimator, p, s, o, _point_tips(pts, valid & ~holding), holding)
-        return s, (s.pos_m, s.quat, s.odom_scale, s.ref_pos_m, s.ref_quat)
+    def run(s0, p, obs, tips):
+        def body(s, x):
+            o, pts, t = x
+            holding = t < HELD
+            s = estimation.step(est, p, s, o, _point_tips(pts, valid & ~holding), holding)
+            return s, (s.pos_m, s.quat, s.odom_scale, s.ref_pos_m, s.ref_quat)
 
-    return jax.jit(lambda s0: jax.lax.scan(body, s0, (obs, jnp.asarray(tips), jnp.arange(CYCLES))))(s0)
+        return jax.lax.scan(body, s0, (obs, tips, jnp.arange(CYCLES)))
+
+    return jax.jit(run)
 
 
 def _errors(world, out):
@@ -239,7 +249,7 @@ def test_step_is_the_same_under_vmap_and_jit():
     pts = jnp.stack([jnp.asarray(world[2][49]), jnp.asarray(world[2][50])])
     valid = jnp.ones(4, bool)
     one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False)))(s, pts[1])
-    both = jax.vmap(lambda x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False)))(pts)
+    both = jax.jit(jax.vmap(lambda x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False))))(pts)
     np.testing.assert_allclose(np.asarray(both.pos_m[1]), np.asarray(one.pos_m), atol=1e-7)
 
 
