@@ -8,19 +8,21 @@ from mjx_regrasp.study.cli import main
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
-SMALL = ["--set", "hold.batch=2", "--set", "hold.fixed_cycles=5", "--set", "hold.hold_cycles=10"]
+# the batch, phases and seed of tests/world/test_rollout.py: the same hold program, compiled once
+SMALL = ["--set", "hold.batch=4", "--set", "hold.fixed_cycles=5", "--set", "hold.hold_cycles=10",
+         "--set", "hold.seed=3"]
 
 
 def test_hold_job_prints_summary_and_writes_results(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["hold", *SMALL, "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "grasp-and-hold: 2 episodes, impl=jax" in text and "dropped 0/2" in text  # auto: MJX here
+    assert "grasp-and-hold: 4 episodes, impl=jax" in text and "dropped 0/4" in text  # auto: MJX here
     for f in ("th", "ff", "mf", "rf"):
         assert f in text
     result = json.loads((out / "hold.json").read_text())
-    assert result["config"]["hold"]["batch"] == 2
-    assert result["dropped"] == [False, False]
+    assert result["config"]["hold"]["batch"] == 4
+    assert result["dropped"] == [False] * 4
     assert (out / "hold_summary.csv").is_file()
 
 

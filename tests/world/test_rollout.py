@@ -5,13 +5,20 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjx_regrasp.config import load_config
 from mjx_regrasp.world import rollout
 from mjx_regrasp.world import scene as scene_mod
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
 FIXED, HOLD, SEED = 5, 10, 3
-BATCH = 4
+BATCH = 4  # and the rest as tests/study/test_cli.py's hold job: the same program, compiled once
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """The hold job's scene: the default config on MJX-JAX."""
+    return scene_mod.make_scene(load_config(overrides=["sim.impl=jax"]))
 
 
 def test_an_episode_of_a_batch_depends_on_its_index_alone(scene):
