@@ -20,9 +20,11 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 
 # pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules to
 # its workers in collection order: the slowest (MJX compiles; `--durations=0` on the 2-core
-# machine) go first, so the workers end together
-SLOWEST_FIRST = ("test_sweep_backends.py", "test_sweep.py", "test_scene.py", "test_randomize.py", "test_episode.py",
-                 "test_rollout.py")
+# machine) go first, so the workers end together. The two modules that run the reference
+# sweep (its fixture is per worker) do not start together: the second finds its program in
+# the persistent compile cache, as test_rollout finds test_scene's mjx.forward
+SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_sweep.py", "test_episode.py", "test_rollout.py",
+                 "test_randomize.py")
 
 
 def pytest_collection_modifyitems(config, items):

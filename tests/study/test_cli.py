@@ -52,7 +52,8 @@ def test_existing_output_directory_is_refused(tmp_path, capsys):
 
 def test_episode_command_writes_metrics_and_plots(tmp_path, capsys):
     out = tmp_path / "ep"
-    args = ["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=1", "--out", str(out)]
+    # the program of tests/world/test_episode.py's mirrored task at +5 deg (the default step)
+    args = ["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=2", "--out", str(out)]
     assert main(args) == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert set(doc) >= {"episodes", "mean", "counts", "config"}
@@ -61,7 +62,7 @@ def test_episode_command_writes_metrics_and_plots(tmp_path, capsys):
                 "orientation_error_max_rad", "force_error_rms_n", "regrasps_completed",
                 "explore_phi_gain_0", "explore_cycles_0"):
         assert key in doc["episodes"][0]
-    assert doc["config"]["gait"]["max_visits"] == 1
+    assert doc["config"]["gait"]["max_visits"] == 2
     assert (out / "trace_fig5_style.png").stat().st_size > 10_000
     assert not (tmp_path / "ep.partial").exists()
     assert "2 episodes" in capsys.readouterr().out
