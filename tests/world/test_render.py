@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from matplotlib import image
 from PIL import Image
-from presets import TINY
 
 from mjx_regrasp.config import ConfigError, load_config
 from mjx_regrasp.study import experiments
@@ -16,6 +15,11 @@ from mjx_regrasp.world.render import render_scene, replay
 from mjx_regrasp.world.scene import make_scene
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
+
+# the small run of notebooks/tutorial.ipynb (the default gait, one visit, short phases; on C
+# MuJoCo): with the qpos log it is the tutorial's program, compiled once for both
+TUTORIAL_SMALL = ["gait.max_visits=1", "gait.fixed_cycles=10", "gait.settle_cycles=20", "gait.relax_cycles=20",
+                  "gait.move_cycles=30", "gait.return_cycles=20", "explore.max_cycles=40", "gait.regrip_cycles=20"]
 
 
 def test_render_scene_png(tmp_path, cfg):
@@ -46,7 +50,7 @@ def test_every_shape_renders(tmp_path, shape, half):
 def test_replay_writes_one_frame_per_log_row(tmp_path):
     """An episode run with episode.log_qpos keeps its physics state; replay draws it
     at the log rate, to mp4 (the [video] extra) and to GIF, one frame per logged cycle."""
-    cfg = load_config(overrides=[*TINY, "sim.impl=mujoco", "episode.batch=1", "episode.log_qpos=true",
+    cfg = load_config(overrides=[*TUTORIAL_SMALL, "sim.impl=mujoco", "episode.batch=1", "episode.log_qpos=true",
                                  "object.shape=egg", "object.half_extents_m=[0.0228, 0.0228, 0.03]"])
     experiments.run_episodes(cfg, tmp_path)
     n_logs = Episode(make_scene(cfg), cfg).n_logs
