@@ -87,12 +87,12 @@ def test_rotation_about_x_unwraps_past_two_pi():
 
 def test_an_episode_with_vision_grade_pose_noise_holds(programs):
     """1 mm / 0.01 rad white noise on every vision frame (per axis), the paper's tactile and
-    force noise, one finger visit (the paper's gait: R's) at the default phase lengths: with the estimator the hand
-    holds the sphere within both of the paper's bounds (without it, the same noise drops
-    98.6 % of such episodes; over a whole gait cycle 63/64 episodes meet both,
-    docs/results.md; these two: 0.0069 rad, 0.25-0.29 mm over the cycle).
+    force noise, a whole gait cycle of the paper's gait (paper_batch's program: the noise is
+    traced): with the estimator the hand holds the sphere within both of the paper's bounds
+    (without it, the same noise drops 98.6 % of one-visit episodes; over a whole gait cycle
+    63/64 episodes meet both, docs/results.md; these two: 0.0069 rad, 0.25-0.29 mm).
     On C MuJoCo (the CPU default; the estimator and controller are the same program on MJX)."""
-    cfg = load_config(overrides=["sim.impl=mujoco", "gait.preset=paper", "gait.max_visits=1",
+    cfg = load_config(overrides=["sim.impl=mujoco", "gait.preset=paper",
                                  "noise.object_pos_std_m=0.001", "noise.object_rot_std_rad=0.01"])
     m, _, _ = experiments.run_batch(cfg, 2, programs=programs)
     assert not m["dropped"].any()
