@@ -5,6 +5,7 @@ fast tier) never load it."""
 
 from __future__ import annotations
 
+import fcntl
 import importlib.util
 import os
 
@@ -86,14 +87,21 @@ def warp_scene():
 
 @pytest.fixture(scope="session")
 def sweep_reference(tmp_path_factory, programs):
-    """The tests' reference sweep (presets.tiny_spec, C MuJoCo) run once: (episodes, store
-    folder). The store tests resume it, re-chunk it, kill it; the backend tests rerun it on
-    MJX. Nothing may write into its folder."""
+    """The tests' reference sweep (presets.tiny_spec, C MuJoCo) run once a session: (episodes,
+    store folder). Under xdist the first worker to ask runs it into the session's shared
+    folder while the others wait on a lock, then read it. The store tests resume it,
+    re-chunk it, kill it; the backend tests rerun it on MJX. Nothing may write into its folder."""
     import pandas as pd
     from presets import tiny_spec
 
     from mjx_regrasp.study import sweep
 
-    out = tmp_path_factory.mktemp("ref") / "store"
-    sweep.run_sweep(tiny_spec(), out, progress=False, programs=programs)
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # this session's folder, shared by its workers
+    out = root / "reference" / "store"
+    with open(root / "reference.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "episodes.parquet").exists():  # written last: a finished sweep
+            sweep.run_sweep(tiny_spec(), out, resume=out.exists(), progress=False, programs=programs)
     return pd.read_parquet(out / "episodes.parquet"), out

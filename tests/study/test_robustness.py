@@ -40,7 +40,8 @@ def test_a_killed_runs_leftover_is_never_published(tmp_path, capsys):
     stale = tmp_path / "ep.partial"
     stale.mkdir()
     (stale / "log.npz").write_text("stale")
-    assert main(["episode", *TINY_C, "--set", "episode.batch=2", "--out", str(out)]) == 0
+    # the program of tests/study/test_cli.py's episode command (compiled once for both)
+    assert main(["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=2", "--out", str(out)]) == 0
     assert (out / "metrics.json").is_file() and not (out / "log.npz").exists()
     doc = json.loads((out / "metrics.json").read_text(), parse_constant=lambda t: pytest.fail(f"JSON token {t}"))
     assert len(doc["episodes"]) == 2
