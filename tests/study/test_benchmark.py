@@ -14,7 +14,7 @@ from mjx_regrasp.config import config_from_dict
 from mjx_regrasp.study import benchmark, experiments, stats
 from mjx_regrasp.study.cli import main
 from mjx_regrasp.study.sweep_spec import load_sweep
-from mjx_regrasp.world import randomize
+from mjx_regrasp.world import randomize, render
 
 
 def _episodes():
@@ -114,5 +114,8 @@ def test_a_tiny_benchmark_runs_reports_and_reruns_an_episode_exactly(tmp_path, c
     ran = e.index[~e["no_grasp"]]
     i = int(ran[-1])
     (tmp_path / "again").mkdir()
-    rerun = experiments.rerun_store_episode(out, 0, int(e.loc[i, "episode"]), tmp_path / "again")
+    # with the qpos log, as notebooks/benchmark.ipynb re-runs its worst episode (one program for both)
+    rerun = experiments.rerun_store_episode(out, 0, int(e.loc[i, "episode"]), tmp_path / "again",
+                                            overrides=["episode.log_qpos=true"])
     assert rerun["matches_store"] is True
+    assert (tmp_path / "again" / render.LOG_FILE).is_file()
