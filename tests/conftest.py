@@ -21,9 +21,10 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 
 # pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules to
 # its workers in collection order: the slowest (MJX compiles; `--durations=0` on the 2-core
-# machine) go first, so the workers end together. The two modules that run the reference
-# sweep (its fixture is per worker) do not start together: the second finds its program in
-# the persistent compile cache, as test_rollout finds test_scene's mjx.forward
+# machine) go first, so the workers end together. test_scene comes between the two modules
+# that use the reference sweep (sweep_reference, run once a session), so the workers do not
+# compile the same programs at once: test_rollout finds test_scene's mjx.forward in the
+# persistent compile cache
 SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_sweep.py", "test_episode.py", "test_rollout.py",
                  "test_randomize.py")
 

@@ -17,6 +17,14 @@ TINY = [MJX_JAX, PAPER_GAIT, "gait.max_visits=1", "gait.fixed_cycles=10", "gait.
         "gait.move_cycles=20", "gait.regrip_cycles=20", "explore.max_cycles=20"]
 TINY_BASE = merge_overrides({}, TINY)  # the same, as a sweep file's [base] table
 
+# programs that tests of different modules share (compiled once: the persistent cache serves
+# the second): MJX's batching test (test_rollout) and the CLI's hold job (test_cli) run one
+# hold program, the default config's scene on MJX-JAX ...
+HOLD_BATCH, HOLD_FIXED_CYCLES, HOLD_CYCLES, HOLD_SEED = 4, 5, 10, 3
+# ... and the mirrored-task test (test_episode) and the CLI's episode command (test_cli,
+# test_robustness) this many finger visits of the default gait
+SHARED_VISITS = 2
+
 # the paper's bounds and what a held, rotated episode must show (tests of whole episodes)
 POSITION_BOUND_M = 1e-3  # the paper: < 0.1 cm
 ORIENTATION_BOUND_RAD = 0.01  # the paper: < 0.01 rad

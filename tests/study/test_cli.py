@@ -3,26 +3,28 @@
 import json
 
 import pytest
+from presets import HOLD_BATCH, HOLD_CYCLES, HOLD_FIXED_CYCLES, HOLD_SEED, SHARED_VISITS
 
 from mjx_regrasp.study.cli import main
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
-# the batch, phases and seed of tests/world/test_rollout.py: the same hold program, compiled once
-SMALL = ["--set", "hold.batch=4", "--set", "hold.fixed_cycles=5", "--set", "hold.hold_cycles=10",
-         "--set", "hold.seed=3"]
+# MJX's batching test's hold program (presets)
+SMALL = ["--set", f"hold.batch={HOLD_BATCH}", "--set", f"hold.fixed_cycles={HOLD_FIXED_CYCLES}",
+         "--set", f"hold.hold_cycles={HOLD_CYCLES}", "--set", f"hold.seed={HOLD_SEED}"]
 
 
 def test_hold_job_prints_summary_and_writes_results(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["hold", *SMALL, "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "grasp-and-hold: 4 episodes, impl=jax" in text and "dropped 0/4" in text  # auto: MJX here
+    assert f"grasp-and-hold: {HOLD_BATCH} episodes, impl=jax" in text  # auto: MJX here
+    assert f"dropped 0/{HOLD_BATCH}" in text
     for f in ("th", "ff", "mf", "rf"):
         assert f in text
     result = json.loads((out / "hold.json").read_text())
-    assert result["config"]["hold"]["batch"] == 4
-    assert result["dropped"] == [False] * 4
+    assert result["config"]["hold"]["batch"] == HOLD_BATCH
+    assert result["dropped"] == [False] * HOLD_BATCH
     assert (out / "hold_summary.csv").is_file()
 
 
@@ -52,8 +54,8 @@ def test_existing_output_directory_is_refused(tmp_path, capsys):
 
 def test_episode_command_writes_metrics_and_plots(tmp_path, capsys):
     out = tmp_path / "ep"
-    # the program of tests/world/test_episode.py's mirrored task at +5 deg (the default step)
-    args = ["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=2", "--out", str(out)]
+    # the mirrored-task test's program at +5 deg, the default step (presets)
+    args = ["episode", "--set", "episode.batch=2", "--set", f"gait.max_visits={SHARED_VISITS}", "--out", str(out)]
     assert main(args) == 0
     doc = json.loads((out / "metrics.json").read_text())
     assert set(doc) >= {"episodes", "mean", "counts", "config"}
@@ -62,7 +64,7 @@ def test_episode_command_writes_metrics_and_plots(tmp_path, capsys):
                 "orientation_error_max_rad", "force_error_rms_n", "regrasps_completed",
                 "explore_phi_gain_0", "explore_cycles_0"):
         assert key in doc["episodes"][0]
-    assert doc["config"]["gait"]["max_visits"] == 2
+    assert doc["config"]["gait"]["max_visits"] == SHARED_VISITS
     assert (out / "trace_fig5_style.png").stat().st_size > 10_000
     assert not (tmp_path / "ep.partial").exists()
     assert "2 episodes" in capsys.readouterr().out

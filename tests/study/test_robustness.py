@@ -7,7 +7,7 @@ import shutil
 import pandas as pd
 import pytest
 import tomli_w
-from presets import TINY, tiny_spec
+from presets import SHARED_VISITS, TINY, tiny_spec
 
 from mjx_regrasp.config import ConfigError
 from mjx_regrasp.study import store, sweep
@@ -40,8 +40,9 @@ def test_a_killed_runs_leftover_is_never_published(tmp_path, capsys):
     stale = tmp_path / "ep.partial"
     stale.mkdir()
     (stale / "log.npz").write_text("stale")
-    # the program of tests/study/test_cli.py's episode command (compiled once for both)
-    assert main(["episode", "--set", "episode.batch=2", "--set", "gait.max_visits=2", "--out", str(out)]) == 0
+    # the CLI episode command's program (presets.SHARED_VISITS)
+    args = ["episode", "--set", "episode.batch=2", "--set", f"gait.max_visits={SHARED_VISITS}", "--out", str(out)]
+    assert main(args) == 0
     assert (out / "metrics.json").is_file() and not (out / "log.npz").exists()
     doc = json.loads((out / "metrics.json").read_text(), parse_constant=lambda t: pytest.fail(f"JSON token {t}"))
     assert len(doc["episodes"]) == 2

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD
+from presets import FORCE_RMS_MAX_N, ORIENTATION_BOUND_RAD, POSITION_BOUND_M, ROTATION_TOL_RAD, SHARED_VISITS
 
 from mjx_regrasp.config import load_config
 from mjx_regrasp.controller import gait
@@ -112,7 +112,7 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
     knuckle nears its limit carrying that sign). On C MuJoCo (the CPU default)."""
     out = {}
     for sign in (1, -1):
-        cfg = load_config(overrides=["sim.impl=mujoco", "gait.max_visits=2",
+        cfg = load_config(overrides=["sim.impl=mujoco", f"gait.max_visits={SHARED_VISITS}",
                                      f"gait.rotation_step_rad={sign * np.radians(5.0)}"])
         out[sign], _, _ = experiments.run_batch(cfg, 2, programs=programs)
     for m in out.values():
@@ -122,7 +122,8 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
         assert m["meets_bounds"].all()
     np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"],
                                atol=ROTATION_TOL_RAD)
-    np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), 2 * np.radians(5.0), atol=ROTATION_TOL_RAD)
+    np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), SHARED_VISITS * np.radians(5.0),
+                               atol=ROTATION_TOL_RAD)
     # the worst orientation error of each direction within a quarter of the bound of the other's
     np.testing.assert_allclose(out[-1]["orientation_error_max_rad"], out[1]["orientation_error_max_rad"],
                                atol=ORIENTATION_BOUND_RAD / 4)

@@ -4,15 +4,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from presets import HOLD_BATCH, HOLD_CYCLES, HOLD_FIXED_CYCLES, HOLD_SEED
 
 from mjx_regrasp.config import load_config
 from mjx_regrasp.world import rollout
 from mjx_regrasp.world import scene as scene_mod
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
-
-FIXED, HOLD, SEED = 5, 10, 3
-BATCH = 4  # and the rest as tests/study/test_cli.py's hold job: the same program, compiled once
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +26,9 @@ def test_an_episode_of_a_batch_depends_on_its_index_alone(scene):
     noise or state leaking into another, a key taken from the lane instead of the index) moves
     values far more. Across program shapes float32 agrees only to tolerances
     (tests/backends/test_sweep_backends.py)."""
-    batched = rollout.make_batched_hold(scene, FIXED, HOLD, SEED)
-    d0 = scene_mod.reset(scene, BATCH)
-    trace = batched(d0, jnp.arange(BATCH))
+    batched = rollout.make_batched_hold(scene, HOLD_FIXED_CYCLES, HOLD_CYCLES, HOLD_SEED)  # the CLI hold job's
+    d0 = scene_mod.reset(scene, HOLD_BATCH)
+    trace = batched(d0, jnp.arange(HOLD_BATCH))
     for order in ([2, 3, 1, 0], [1, 1, 1, 1]):
         for a, b in zip(jax.tree.leaves(trace), jax.tree.leaves(batched(d0, jnp.asarray(order)))):
             np.testing.assert_array_equal(np.asarray(a)[order], np.asarray(b))
