@@ -19,14 +19,18 @@ enable_compilation_cache()
 
 HAS_WARP = importlib.util.find_spec("warp") is not None
 
-# pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules to
-# its workers in collection order: the slowest (MJX compiles; `--durations=0` on the 2-core
-# machine) go first, so the workers end together. test_scene comes between the two modules
-# that use the reference sweep (sweep_reference, run once a session), so the workers do not
-# compile the same programs at once: test_rollout finds test_scene's mjx.forward in the
-# persistent compile cache
-SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_sweep.py", "test_episode.py", "test_rollout.py",
-                 "test_randomize.py")
+# pytest-xdist (`--dist loadfile --no-loadscope-reorder`, pyproject) hands whole modules (and
+# notebooks) to its workers in collection order: the slowest (MJX compiles; `--durations=0`
+# on the 2-core machine) go first and the short ones last, so the workers end together. A
+# module that reads another's programs from the persistent compile cache comes after it:
+# test_sensors' and test_bench's after test_scene's, test_cli's after test_rollout's, the
+# benchmark notebook's after test_benchmark's, the tutorial's after test_render's. test_scene
+# comes between the two modules that use the reference sweep (sweep_reference, run once a
+# session), so the workers do not compile the same programs at once
+SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_sweep.py", "test_grasp_synthesis.py",
+                 "test_episode.py", "test_sensors.py", "test_benchmark.py", "test_tune.py", "test_render.py",
+                 "estimator.ipynb", "test_c_mujoco.py", "test_rollout.py", "test_bench.py", "test_controller.py",
+                 "benchmark.ipynb", "test_randomize.py", "test_cli.py", "test_models.py", "tutorial.ipynb")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -67,17 +67,12 @@ def _timed(call, repeats: int) -> tuple[float, float]:
 
 
 def ceiling_fn(sc: scene_mod.Scene, n_cycles: int, fixed_cycles: int):
-    """jit(vmap) of n_cycles control cycles of physics alone at the initial servo targets."""
-    z = jnp.asarray(sc.ctrl0)
-
-    def one(d):
-        def cycle(dd, t):
-            dd = scene_mod.set_object_fixed(sc, dd, t < fixed_cycles)
-            return scene_mod.step(sc, dd, z), None
-
-        return jax.lax.scan(cycle, d, jnp.arange(n_cycles))[0].qpos
-
-    return jax.jit(jax.vmap(one))
+    """n_cycles control cycles of physics alone at the initial servo targets, the weld
+    released after fixed_cycles, for a batch of states (scene.open_loop_program): the final qpos."""
+    fn = scene_mod.open_loop_program(sc)
+    zs = jnp.tile(jnp.asarray(sc.ctrl0), (n_cycles, 1))
+    fixed = jnp.arange(n_cycles) < fixed_cycles
+    return lambda d: fn(d, zs, fixed).qpos
 
 
 def controller_fn(ep: Episode, n_cycles: int):

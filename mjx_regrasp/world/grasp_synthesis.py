@@ -321,13 +321,18 @@ class _Candidates:
 
     def __iter__(self):
         g, out = self.cfg.grasp, []
+        seen = np.empty((0, 2, 4, 3))  # the yielded (points, normals), for the duplicate test
         for q in self.quats:
             for az, el in self.patterns:
                 pts, nrm = contacts(self.cfg, az, q, el)
                 c = closure(self.cfg, pts, nrm)
-                same = any(np.allclose(pts, o[2], atol=1e-7) and np.allclose(nrm, o[3], atol=1e-7) for o in out)
+                pair = np.stack([pts, nrm])
+                # np.allclose(pair, s, atol=1e-7) against each yielded s at once (one pass, not one
+                # call per earlier candidate: thousands in a search that finds none)
+                same = bool(np.all(np.abs(pair - seen) <= 1e-7 + 1e-5 * np.abs(seen), axis=(1, 2, 3)).any())
                 if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
                     out.append((q, az, pts, nrm, {**c, "elevation_rad": el}))
+                    seen = np.concatenate([seen, pair[None]])
                     yield out[-1]
                 elif self.best is None or c["cone_fraction"] < self.best["cone_fraction"]:
                     self.best = c

@@ -5,7 +5,8 @@
 editing), solves the initial grasp (the paper's phase 1 assumes the grasp points known),
 and puts the model on the device. `reset` gives the initial grasp with the object
 welded in place; `set_object_fixed` switches the weld inside a jitted rollout;
-`step` runs the physics substeps of one control cycle under `lax.scan`.
+`step` runs the physics substeps of one control cycle under `lax.scan`; `open_loop` runs
+cycles of physics alone.
 
 Only this module and `sensors` touch `mjx.Data`; the controller sees Observations.
 Batched model variants (object and grasp values per episode) are in `models`.
@@ -309,7 +310,10 @@ def _jit_forward():
 def forward(model: mjx.Model, d: mjx.Data) -> mjx.Data:
     """MJX-JAX's mjx.forward, jitted once with the model as an argument: every caller (reset,
     the tests) shares its compile for scenes of one structure (a fresh jax.jit(mjx.forward)
-    compiles again: ~8 s on a 2-core CPU)."""
+    compiles again: ~8 s on a 2-core CPU). The arrays are committed to this process's device
+    first, as make_data commits some of them: a state built with jnp.asarray would otherwise
+    lower to another program (13-20 s more)."""
+    model, d = jax.device_put((model, d), jax.local_devices()[0])
     return _jit_forward()(model, d)
 
 
@@ -365,6 +369,24 @@ def step(scene: Scene, d: mjx.Data, z: jax.Array, model: mjx.Model | None = None
 
     d, _ = jax.lax.scan(body, d, None, length=scene.cfg.sim.substeps)
     return d
+
+
+def open_loop(scene: Scene, d: mjx.Data, zs: jax.Array, fixed: jax.Array) -> mjx.Data:
+    """Physics alone, cycle by cycle: the weld switch `fixed[t]`, the servo targets `zs[t]`,
+    the substeps (no controller, sensors or scoring)."""
+
+    def cycle(dd, x):
+        z, f = x
+        return step(scene, set_object_fixed(scene, dd, f), z), None
+
+    return jax.lax.scan(cycle, d, (zs, fixed))[0]
+
+
+def open_loop_program(scene: Scene):
+    """jit(vmap) of `open_loop` over a batch of states, the targets and switches shared:
+    bench's physics ceiling and the tests' comparisons with C MuJoCo run this one program
+    (one compile for both, through the persistent cache)."""
+    return jax.jit(jax.vmap(functools.partial(open_loop, scene), in_axes=(0, None, None)))
 
 
 def object_pose_palm(scene: Scene, d: mjx.Data) -> tuple[jax.Array, jax.Array]:

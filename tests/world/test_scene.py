@@ -151,8 +151,10 @@ def test_missing_warp_gives_install_hint(monkeypatch):
         scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 
 
-CYCLES = 30  # 150 physics steps of 2 ms (the tolerances below hold over 300)
-WELDED = 10  # of them with the object welded, in the float32 comparison
+CYCLES = 30  # 150 physics steps of 2 ms: the float64 and warp comparisons
+# the float32 comparison and the hold tests: a tiny episode's cycles (presets.TINY), 10 of them
+# welded, on bench's batch (tests/study/test_bench.py): the program of bench's physics ceiling
+TINY_CYCLES, WELDED, BATCH = 110, 10, 2
 
 
 QPOS_TOL_X64 = 1e-5  # same algorithms in float64: agreement to solver tolerance
@@ -161,7 +163,10 @@ QPOS_TOL_X64 = 1e-5  # same algorithms in float64: agreement to solver tolerance
 SENSOR_TOL_X64_N = 1e-3
 
 
-QPOS_TOL_F32 = 2e-3  # float32 constraint solve on stiff contacts: measured 5e-4 over 300 steps
+QPOS_TOL_F32 = 2e-3  # float32 constraint solve on stiff contacts: joints and the object's position, measured
+# 7e-5 and 3e-6 over 550 steps
+QUAT_TOL_F32 = 5e-3  # the object's quaternion: its turn about the grasp axis is held by friction alone and
+# drifts apart in float32, measured 2.1e-3 over 550 steps (5e-4 over 300)
 
 
 SENSOR_TOL_F32_N = 0.02  # after release; measured 3e-3 N
@@ -185,86 +190,79 @@ def _mj_rollout(scene, cycles, fixed_cycles=None):
 
 
 @functools.cache
-def _scan_fn(scene):
-    """jit(scan over cycles) with per-cycle servo targets and weld switch."""
-
-    def run(d, zs, fixed):
-        def body(dd, x):
-            z, f = x
-            dd = scene_mod.set_object_fixed(scene, dd, f)
-            return scene_mod.step(scene, dd, z), None
-
-        return jax.lax.scan(body, d, (zs, fixed))[0]
-
-    return jax.jit(run)
+def _program(scene):
+    return scene_mod.open_loop_program(scene)
 
 
-def _hold_targets(scene, n):
-    return jnp.tile(jnp.asarray(scene.ctrl0), (n, 1)), jnp.ones(n, bool)
+def _targets(scene, cycles, fixed_cycles):
+    """The servo targets held at the grasp's, and the weld on for the first `fixed_cycles`,
+    built as bench's ceiling builds them (the same program's inputs)."""
+    return jnp.tile(jnp.asarray(scene.ctrl0), (cycles, 1)), jnp.arange(cycles) < fixed_cycles
+
+
+def _run(scene, cycles, fixed_cycles, batch=BATCH, d=None):
+    zs, fixed = _targets(scene, cycles, fixed_cycles)
+    return _program(scene)(scene_mod.reset(scene, batch) if d is None else d, zs, fixed)
 
 
 def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
     with jax.enable_x64(True):
-        d = scene_mod.reset(scene64)
-        zs, fixed = _hold_targets(scene64, CYCLES)
-        d = _scan_fn(scene64)(d, zs, fixed)
+        d = _run(scene64, CYCLES, CYCLES)
         ref = _mj_rollout(scene64, CYCLES)
-        np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_X64)
-        np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_X64_N)
+        np.testing.assert_allclose(np.asarray(d.qpos[0]), ref.qpos, atol=QPOS_TOL_X64)
+        np.testing.assert_allclose(np.asarray(d.sensordata[0]), ref.sensordata, atol=SENSOR_TOL_X64_N)
 
 
 def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
-    """10 cycles welded, 20 released. While the object is welded the contact forces are
-    statically indeterminate (weld + four contacts), so float32 and float64 solves pick
-    different (equally valid) distributions, up to 1 N apart; the float64 test above checks
-    that phase. Released, the forces are determined and float32 agrees to ~3e-3 N."""
-    d = scene_mod.reset(scene)
-    zs, _ = _hold_targets(scene, CYCLES)
-    fixed = jnp.arange(CYCLES) < WELDED
-    d = _scan_fn(scene)(d, zs, fixed)
-    ref = _mj_rollout(scene, CYCLES, fixed_cycles=WELDED)
-    np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_F32)
-    np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_F32_N)
+    """10 cycles welded, then released to the end of a tiny episode (bench's ceiling, the same
+    program). While the object is welded the contact forces are statically indeterminate
+    (weld + four contacts), so float32 and float64 solves pick different (equally valid)
+    distributions, up to 1 N apart; the float64 test above checks that phase. Released, the
+    forces are determined and float32 agrees to ~3e-3 N."""
+    d = _run(scene, TINY_CYCLES, WELDED)
+    ref = _mj_rollout(scene, TINY_CYCLES, fixed_cycles=WELDED)
+    quat = scene.index.object_qpos[3:]
+    rest = np.setdiff1d(np.arange(scene.mj_model.nq), quat)
+    for lane in range(BATCH):
+        q = np.asarray(d.qpos[lane])
+        np.testing.assert_allclose(q[rest], ref.qpos[rest], atol=QPOS_TOL_F32)
+        np.testing.assert_allclose(q[quat], ref.qpos[quat], atol=QUAT_TOL_F32)
+        np.testing.assert_allclose(np.asarray(d.sensordata[lane]), ref.sensordata, atol=SENSOR_TOL_F32_N)
 
 
 def test_mjx_warp_matches_c_mujoco(warp_scene):
-    d = scene_mod.reset(warp_scene, 1)
-    zs, fixed = _hold_targets(warp_scene, CYCLES)
-    d = jax.vmap(_scan_fn(warp_scene), in_axes=(0, None, None))(d, zs, fixed)
+    d = _run(warp_scene, CYCLES, CYCLES, batch=1)
     ref = _mj_rollout(warp_scene, CYCLES)
     np.testing.assert_allclose(np.asarray(d.qpos[0]), ref.qpos, atol=QPOS_TOL_WARP)
     np.testing.assert_allclose(np.asarray(d.sensordata[0]), ref.sensordata, atol=SENSOR_TOL_WARP_N)
 
 
 def _object_world(scene, d):
-    return np.asarray(d.xpos[scene.index.object_body])
+    return np.asarray(d.xpos)[..., scene.index.object_body, :]
 
 
 def test_object_stays_put_while_fixed_and_is_held_after_release(scene):
-    """Phase 1 then release: fingertips alone carry the sphere (no palm under it)."""
-    d0 = scene_mod.reset(scene)
-    start = _object_world(scene, d0)
-    zs, fixed = _hold_targets(scene, CYCLES)
-    d_fixed = _scan_fn(scene)(d0, zs, fixed)
-    assert np.linalg.norm(_object_world(scene, d_fixed) - start) < 1e-3  # soft weld: ~0.4 mm
-    d_rel = _scan_fn(scene)(d_fixed, zs, jnp.zeros(CYCLES, bool))
-    assert np.linalg.norm(_object_world(scene, d_rel) - start) < 5e-3  # slow slip, no drop
-    found = np.asarray(d_rel.sensordata[scene.index.touch_adr])
+    """Welded, then released: fingertips alone carry the sphere (no palm under it)."""
+    start = _object_world(scene, scene_mod.reset(scene))
+    d_fixed = _run(scene, TINY_CYCLES, TINY_CYCLES)
+    assert np.linalg.norm(_object_world(scene, d_fixed)[0] - start) < 1e-3  # soft weld: ~0.4 mm
+    d_rel = _run(scene, TINY_CYCLES, 0, d=d_fixed)
+    assert np.linalg.norm(_object_world(scene, d_rel)[0] - start) < 5e-3  # slow slip, no drop
+    found = np.asarray(d_rel.sensordata[0, scene.index.touch_adr])
     assert (found > 0).all()
 
 
 def test_object_falls_once_released_with_fingers_opened(scene):
-    d0 = scene_mod.reset(scene)
-    start = _object_world(scene, d0)
+    d0 = scene_mod.reset(scene, BATCH)
+    start = _object_world(scene, d0)[0]
     kin = scene.kin
     open_z = jnp.where(jnp.asarray(kin.ctrl_lower) < 0, 0.0, kin.ctrl_lower)  # J3 = J2 = J1 = 0: fingers straight
-    zs = jnp.concatenate([jnp.tile(jnp.asarray(scene.ctrl0), (10, 1)), jnp.tile(open_z, (CYCLES - 10, 1))])
-    fixed = jnp.arange(CYCLES) < 10
-    d = _scan_fn(scene)(d0, zs, fixed)
-    fall = start[2] - _object_world(scene, d)[2]
-    t = (CYCLES - 10) * scene.cfg.sim.control_dt_s
+    zs = jnp.concatenate([jnp.tile(jnp.asarray(scene.ctrl0), (WELDED, 1)), jnp.tile(open_z, (TINY_CYCLES - WELDED, 1))])
+    d = _program(scene)(d0, zs, jnp.arange(TINY_CYCLES) < WELDED)
+    fall = start[2] - _object_world(scene, d)[0, 2]
+    t = (TINY_CYCLES - WELDED) * scene.cfg.sim.control_dt_s
     assert fall > 0.25 * 9.81 * t**2  # at least half of free fall from rest
-    assert (np.asarray(d.sensordata[scene.index.touch_adr]) == 0).all()
+    assert (np.asarray(d.sensordata[0, scene.index.touch_adr]) == 0).all()
 
 
 @pytest.mark.parametrize("batch", [3])
