@@ -106,15 +106,19 @@ class BatchDriver:
         self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
         self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
                                        in_axes=(0, 0, 0, 0, None)), compiler_options=opts)
+        self._decision = None  # one episode's Decision shapes
         self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
 
     def _placeholders(self, s: EpisodeState, params: Params) -> Decision:
         """Zeros shaped like one cycle's Decision, for the first call of the loop program
-        (which does not score them); traced once per batch size."""
+        (which does not score them). The controller is traced once, for one episode (a
+        quarter of the vmapped trace's time), its shapes then given each batch size's axis."""
         n = len(s.t)
         if n not in self._no_pending:
-            shapes = jax.eval_shape(jax.vmap(self.ep.control), s, params)[0]
-            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+            if self._decision is None:
+                one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), (s, params))
+                self._decision = jax.eval_shape(self.ep.control, *one)[0]
+            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros((n, *x.shape), x.dtype), self._decision)
         return self._no_pending[n]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
@@ -167,8 +171,7 @@ class BatchDriver:
                             d, m = datas[i], models[i]
                             d.ctrl[act] = targets[i - first]
                             d.eq_active[weld] = fixed
-                            for _ in range(substeps):
-                                mujoco.mj_step(m, d)
+                            mujoco.mj_step(m, d, nstep=substeps)  # one GIL release for the substeps
 
                     list(pool.map(physics, shares[b]))
                     clock("physics")
