@@ -289,10 +289,10 @@ def initial_data(scene: Scene, model: mjx.Model | None = None, qpos0=None, ctrl0
     """Traceable initial grasp (object welded) for `model` with its own qpos0 and ctrl0
     (defaults: the scene's); a batched model's episodes each start from their own grasp."""
     model = scene.model if model is None else model
-    return _mjx().forward(model, _welded_grasp(scene, qpos0, ctrl0, **make_kwargs))
+    return _mjx().forward(model, welded_grasp(scene, qpos0, ctrl0, **make_kwargs))
 
 
-def _welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Data:
+def welded_grasp(scene: Scene, qpos0=None, ctrl0=None, **make_kwargs) -> mjx.Data:
     """The initial grasp's state before forward: qpos, servo targets, the weld on."""
     m = scene.mj_model
     qpos0 = jnp.asarray(scene.qpos0 if qpos0 is None else qpos0)
@@ -320,7 +320,7 @@ def forward(model: mjx.Model, d: mjx.Data) -> mjx.Data:
 def _initial_one(scene: Scene) -> mjx.Data:
     """One episode's initial data (MJX-JAX), as initial_data computes it, through one jitted
     mjx.forward for all scenes (compiling it again per call cost ~11 s on a 2-core CPU)."""
-    return forward(scene.model, _welded_grasp(scene))
+    return forward(scene.model, welded_grasp(scene))
 
 
 def reset(scene: Scene, batch: int | None = None) -> mjx.Data:

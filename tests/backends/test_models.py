@@ -2,7 +2,6 @@
 
 import dataclasses
 
-import jax
 import numpy as np
 import pytest
 from mujoco import mjx
@@ -23,7 +22,8 @@ def test_model_stack_batches_only_the_differing_fields(scene):
     geom = scene.mj_model.geom(scene_mod.OBJECT_GEOM).id
     body = scene.mj_model.body(scene_mod.OBJECT_BODY).id
     leaves, qpos0, ctrl0 = stack.select([1, 0])
-    start = jax.jit(lambda m, q, c: scene_mod.initial_data(scene, m, q, c))
+    # initial_data's two stages, forward through the jitted one that reset compiles anyway
+    start = lambda m, q, c: scene_mod.forward(m, scene_mod.welded_grasp(scene, q, c))  # noqa: E731
     for lane, sc in enumerate([other, scene]):
         model = stack.build(tuple(v[lane] for v in leaves))
         assert float(model.geom_size[geom, 0]) == pytest.approx(sc.mj_model.geom_size[geom, 0])

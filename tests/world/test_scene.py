@@ -206,11 +206,14 @@ def _run(scene, cycles, fixed_cycles, batch=BATCH, d=None):
 
 
 def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
+    """One episode, no vmap: the float64 program is this test's alone, and unbatched it
+    compiles faster."""
     with jax.enable_x64(True):
-        d = _run(scene64, CYCLES, CYCLES)
+        zs, fixed = _targets(scene64, CYCLES, CYCLES)
+        d = jax.jit(functools.partial(scene_mod.open_loop, scene64))(scene_mod.reset(scene64), zs, fixed)
         ref = _mj_rollout(scene64, CYCLES)
-        np.testing.assert_allclose(np.asarray(d.qpos[0]), ref.qpos, atol=QPOS_TOL_X64)
-        np.testing.assert_allclose(np.asarray(d.sensordata[0]), ref.sensordata, atol=SENSOR_TOL_X64_N)
+        np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_X64)
+        np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_X64_N)
 
 
 def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
