@@ -136,18 +136,19 @@ def test_two_processes_share_one_store_and_agree_with_one(tmp_path, sweep_refere
 
 def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_counted(tmp_path):
     """One closed-loop episode per shape (C MuJoCo physics, the paper's noise) holds
-    the object through a finger visit; a zipped axis sets shape and size together; the 6 cm
-    cylinder, which has no grasp, is a counted point (no_grasp), not a crash."""
+    the object through a finger visit; a zipped axis sets shape and size together; the 7 cm
+    cylinder, which has no grasp, is a counted point (no_grasp), not a crash (its search ends
+    in 6 s, the 6 cm one's in 17 s: test_grasp_synthesis has both)."""
     shapes = [["sphere", [0.02, 0.02, 0.02]], ["ellipsoid", [0.016, 0.02, 0.017]],
               ["capsule", [0.0175, 0.0175, 0.025]], ["cylinder", [0.016, 0.016, 0.02]],
-              ["egg", [0.0228, 0.0228, 0.03]], ["cylinder", [0.024, 0.024, 0.03]]]
+              ["egg", [0.0228, 0.0228, 0.03]], ["cylinder", [0.028, 0.028, 0.035]]]
     base = merge_overrides(TINY_BASE, ["sim.impl='mujoco'"])
     spec = parse_sweep({"name": "shapes", "base": base, "episodes_per_point": 1, "seed": 0, "chunk_size": 1,
                         "grid": [{"keys": ["object.shape", "object.half_extents_m"], "values": shapes}]})
     out = sweep.run_sweep(spec, tmp_path / "s", progress=False)
     s = pd.read_csv(out / "summary.csv")
     assert list(s["object.shape"]) == [sh for sh, _ in shapes]
-    np.testing.assert_allclose(s["object_extent_m"], [0.04, 0.04, 0.05, 0.04, 0.06, 0.06])
+    np.testing.assert_allclose(s["object_extent_m"], [0.04, 0.04, 0.05, 0.04, 0.06, 0.07])
     held, no_grasp = s.iloc[:5], s.iloc[5]
     assert (held["held"] == 1).all() and (held["dropped"] == 0).all(), held[["object.shape", "held"]]
     assert (no_grasp["n"], no_grasp["no_grasp"], no_grasp["held"], no_grasp["success_rate"]) == (1, 1, 0, 0.0)

@@ -207,10 +207,15 @@ def _run(scene, cycles, fixed_cycles, batch=BATCH, d=None):
 
 def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
     """One episode, no vmap: the float64 program is this test's alone, and unbatched it
-    compiles faster."""
+    compiles faster. It starts from the welded grasp's state without a forward pass (each
+    step computes everything from the state; a float64 mjx.forward compile is this test's
+    alone too)."""
     with jax.enable_x64(True):
         zs, fixed = _targets(scene64, CYCLES, CYCLES)
-        d = jax.jit(functools.partial(scene_mod.open_loop, scene64))(scene_mod.reset(scene64), zs, fixed)
+        d0 = scene_mod.welded_grasp(scene64)
+        like = jax.eval_shape(mjx.forward, scene64.model, d0)  # the state's types after a step (int64 indices)
+        d0 = jax.tree.map(lambda x, t: jnp.asarray(x, t.dtype), d0, like)
+        d = jax.jit(functools.partial(scene_mod.open_loop, scene64))(d0, zs, fixed)
         ref = _mj_rollout(scene64, CYCLES)
         np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_X64)
         np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_X64_N)
