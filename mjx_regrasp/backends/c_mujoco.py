@@ -171,7 +171,7 @@ class BatchDriver:
                             d, m = datas[i], models[i]
                             d.ctrl[act] = targets[i - first]
                             d.eq_active[weld] = fixed
-                            mujoco.mj_step(m, d, nstep=substeps)  # one GIL release for the substeps
+                            mujoco.mj_step(m, d, nstep=substeps)
 
                     list(pool.map(physics, shares[b]))
                     clock("physics")

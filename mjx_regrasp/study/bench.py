@@ -70,8 +70,7 @@ def ceiling_fn(sc: scene_mod.Scene, n_cycles: int, fixed_cycles: int):
     """n_cycles control cycles of physics alone at the initial servo targets, the weld
     released after fixed_cycles, for a batch of states (scene.open_loop_program): the final qpos."""
     fn = scene_mod.open_loop_program(sc)
-    zs = jnp.tile(jnp.asarray(sc.ctrl0), (n_cycles, 1))
-    fixed = jnp.arange(n_cycles) < fixed_cycles
+    zs, fixed = scene_mod.held_targets(sc, n_cycles, fixed_cycles)
     return lambda d: fn(d, zs, fixed).qpos
 
 

@@ -320,20 +320,19 @@ class _Candidates:
             self.patterns = [(pattern(s, o), e) for s, o, e in first + second]
 
     def __iter__(self):
-        g, out = self.cfg.grasp, []
-        seen = np.empty((0, 2, 4, 3))  # the yielded (points, normals), for the duplicate test
+        g = self.cfg.grasp
+        seen = np.empty((0, 2, len(FINGERS), 3))  # the yielded (points, normals), for the duplicate test
         for q in self.quats:
             for az, el in self.patterns:
                 pts, nrm = contacts(self.cfg, az, q, el)
                 c = closure(self.cfg, pts, nrm)
                 pair = np.stack([pts, nrm])
-                # np.allclose(pair, s, atol=1e-7) against each yielded s at once (one pass, not one
-                # call per earlier candidate: thousands in a search that finds none)
-                same = bool(np.all(np.abs(pair - seen) <= 1e-7 + 1e-5 * np.abs(seen), axis=(1, 2, 3)).any())
+                # against every yielded pair in one call (one np.allclose per earlier candidate was
+                # thousands of calls in a search that finds none)
+                same = bool(np.isclose(pair, seen, atol=1e-7).all(axis=(1, 2, 3)).any())
                 if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
-                    out.append((q, az, pts, nrm, {**c, "elevation_rad": el}))
                     seen = np.concatenate([seen, pair[None]])
-                    yield out[-1]
+                    yield q, az, pts, nrm, {**c, "elevation_rad": el}
                 elif self.best is None or c["cone_fraction"] < self.best["cone_fraction"]:
                     self.best = c
 

@@ -382,6 +382,12 @@ def open_loop(scene: Scene, d: mjx.Data, zs: jax.Array, fixed: jax.Array) -> mjx
     return jax.lax.scan(cycle, d, (zs, fixed))[0]
 
 
+def held_targets(scene: Scene, cycles: int, fixed_cycles: int) -> tuple[jax.Array, jax.Array]:
+    """`open_loop`'s inputs for holding still: the grasp's servo targets every cycle, the weld
+    on for the first `fixed_cycles` (bench's ceiling, and the tests that share its program)."""
+    return jnp.tile(jnp.asarray(scene.ctrl0), (cycles, 1)), jnp.arange(cycles) < fixed_cycles
+
+
 def open_loop_program(scene: Scene):
     """jit(vmap) of `open_loop` over a batch of states, the targets and switches shared:
     bench's physics ceiling and the tests' comparisons with C MuJoCo run this one program

@@ -194,14 +194,8 @@ def _program(scene):
     return scene_mod.open_loop_program(scene)
 
 
-def _targets(scene, cycles, fixed_cycles):
-    """The servo targets held at the grasp's, and the weld on for the first `fixed_cycles`,
-    built as bench's ceiling builds them (the same program's inputs)."""
-    return jnp.tile(jnp.asarray(scene.ctrl0), (cycles, 1)), jnp.arange(cycles) < fixed_cycles
-
-
 def _run(scene, cycles, fixed_cycles, batch=BATCH, d=None):
-    zs, fixed = _targets(scene, cycles, fixed_cycles)
+    zs, fixed = scene_mod.held_targets(scene, cycles, fixed_cycles)
     return _program(scene)(scene_mod.reset(scene, batch) if d is None else d, zs, fixed)
 
 
@@ -211,7 +205,7 @@ def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
     step computes everything from the state; a float64 mjx.forward compile is this test's
     alone too)."""
     with jax.enable_x64(True):
-        zs, fixed = _targets(scene64, CYCLES, CYCLES)
+        zs, fixed = scene_mod.held_targets(scene64, CYCLES, CYCLES)
         d0 = scene_mod.welded_grasp(scene64)
         like = jax.eval_shape(mjx.forward, scene64.model, d0)  # the state's types after a step (int64 indices)
         d0 = jax.tree.map(lambda x, t: jnp.asarray(x, t.dtype), d0, like)
