@@ -21,6 +21,9 @@ pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full su
 
 POS_TOL_M = 1e-5  # float32 forward kinematics of a ~10 cm chain: ~1e-7 relative
 JAC_TOL_M = 1e-4  # per radian; float32 hinge axes and anchors after five rotations
+# the grasp's normal forces come from MJX's iterative float32 constraint solve, whose sums XLA
+# may order by the CPU's vector width: a host of another CPU read them 2.5e-4 N off the stored ones
+SOLVER_FORCE_TOL_N = 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -102,4 +105,5 @@ def test_the_controller_tests_hand_is_the_mjcf_hand_and_its_grasp(cfg):
     with np.load(hand_fixture.PATH) as stored:
         assert sorted(stored.files) == sorted(now), "rewrite it: MJX_REGRASP_WRITE_FIXTURES=1 pytest -k fixture"
         for k, v in now.items():
-            np.testing.assert_allclose(stored[k], v, atol=1e-6, err_msg=f"{k}: MJX_REGRASP_WRITE_FIXTURES=1 writes it")
+            np.testing.assert_allclose(stored[k], v, atol=SOLVER_FORCE_TOL_N if k == "obs.normal_force_n" else 1e-6,
+                                       err_msg=f"{k}: MJX_REGRASP_WRITE_FIXTURES=1 writes it")
