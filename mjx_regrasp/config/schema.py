@@ -266,11 +266,12 @@ class ExplorationConfig(Section):
 # named defaults of the gait (config.io applies a preset under the keys a file or --set gives):
 # "regrasp", the default: the thumb's visit first, then the fore, ring and middle fingers, each
 # relaxed finger returned to its release direction after MOVE (RETURN: no finger is carried
-# step after step onto its joint limits; docs/results.md); "paper": the paper's gait, R, M, F, T
-# without RETURN (reproduce fig5-7 and sweeps/paper.toml use it)
+# step after step onto its joint limits; docs/results.md) and, where it then feels no touch,
+# brought to the surface (seek_speed_m_s); "paper": the paper's gait, R, M, F, T without RETURN
+# or the seek (reproduce fig5-7 and sweeps/paper.toml use it)
 GAIT_PRESETS = {
-    "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True},
-    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False},
+    "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True, "seek_speed_m_s": 0.01},
+    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0},
 }
 
 
@@ -281,7 +282,8 @@ class GaitConfig(Section):
     _key = "gait"
     _presets = GAIT_PRESETS
     preset: str = _field("regrasp", choices=tuple(GAIT_PRESETS),
-                         doc="named defaults of order and reposition (GAIT_PRESETS); keys set beside it win")
+                         doc="named defaults of order, reposition and seek_speed_m_s (GAIT_PRESETS); keys set "
+                             "beside it win")
     order: tuple[str, ...] = _field(tuple(GAIT_PRESETS["regrasp"]["order"]), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
     max_visits: int = _field(0, 0, 100_000, doc="stop after this many finger visits (0: all K cycles)")
@@ -305,6 +307,11 @@ class GaitConfig(Section):
                                       "the turn from the release direction")
     reposition_clearance_m: float = _field(0.003, 0.0, 0.05, doc="lift-off height of the returning fingertip")
     reposition_speed_m_s: float = _field(0.04, 1e-4, 1.0, doc="speed limit of the returning fingertip")
+    seek_speed_m_s: float = _field(GAIT_PRESETS["regrasp"]["seek_speed_m_s"], 0.0, 0.1, traced=True,
+                                   doc="beyond the paper: in EXPLORE and REGRIP the active finger approaches the "
+                                       "tracked object centre at this speed while its filtered force reads under a "
+                                       "quarter of the touch force (0: the paper's force loop alone, along the "
+                                       "normal it last felt)")
 
     @classmethod
     def of_preset(cls, preset: str, **fields) -> GaitConfig:

@@ -5,7 +5,8 @@ Per control cycle, as the paper's block diagram (and `Controller.step`) reads:
     gait phase -> hand state (FK of the measured joints, once) -> contact estimate
     -> object-state estimate (odometry of the passive contacts + vision, estimation.py)
     -> force plan (blended between the four- and three-finger plans while a finger
-       relaxes or regrips) -> eq. 1 displacements toward the target pose
+       relaxes or regrips; beyond the paper, an active finger that feels no touch seeks
+       the tracked object centre) -> eq. 1 displacements toward the target pose
     -> grasp quality -> Algorithm 1 for the active finger during EXPLORE
     -> RETURN path for the relaxed finger (gait.reposition only)
     -> composite position/force command -> DLS IK -> servo targets
@@ -33,6 +34,9 @@ from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul, unit
 from mjx_regrasp.controller.spec import ControllerSpec
 
 X_AXIS = (1.0, 0.0, 0.0)  # the paper rotates about the object's own x axis
+# under this fraction of the touch force the active finger's filtered force reads as no touch
+# (the paper's 0.1 N force noise: the EMA's spread is 0.033 N, 2.3 of them below 0.1 N)
+SEEK_FORCE_FRACTION = 0.25
 
 
 class ControllerCarry(NamedTuple):
@@ -144,13 +148,13 @@ class Controller:
         hand = K.hand_state(self.kin, obs.joint_pos_rad)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs, hand)
         es, obj_pos, obj_quat = self.estimate_object(c.estimator, obs, ph, hand, est, params)
-        fplan = self.force_plan(est, ph, params)
+        fplan, dx_seek = self.seek(self.force_plan(est, ph, params), ph, hand, est, obj_pos, params)
         pose = self.pose_targets(self.reference(c._replace(estimator=es)), obj_pos, obj_quat, ph, est)
         q, sigma_min, phi_s_ref = self.quality(c.phi_s_ref, hand, est, ph, t, params)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
         release, returning, dx_return = self.reposition(c.release, ph, local.z, hand, obs, obj_pos, obj_quat,
                                                          params.gait)
-        dp, dx_extra = self.compose(ph, pose.dp_m, slide, returning, dx_return, p.explorer_eq1_weight)
+        dp, dx_extra = self.compose(ph, pose.dp_m, slide + dx_seek, returning, dx_return, p.explorer_eq1_weight)
         local = local_controller.command(self.kin, p, local, hand, est, fplan, dp, dx_extra, ~returning,
                                          self.limit_aware(ph))
         own = self.own_reference
@@ -194,6 +198,25 @@ class Controller:
         else:
             p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
         return _blend_plans(p3, p4, ph.blend)
+
+    def seek(self, fplan: ForcePlan, ph: gait.GaitPhase, hand: K.HandState, est: local_controller.ContactEstimate,
+             obj_pos: jax.Array, params: ControlParams) -> tuple[ForcePlan, jax.Array]:
+        """The active finger in EXPLORE or REGRIP that feels no touch (its filtered force under
+        SEEK_FORCE_FRACTION of the touch force) pushes towards the tracked object centre, not
+        along the contact normal it last felt (its tip has turned since), and approaches at
+        gait.seek_speed_m_s beside the force loop (alone it closes 0.03 mm a cycle); at
+        a speed of 0 the paper's force loop alone.
+        Why: a thumb that RETURN brings down 1 mm above a 6 cm sphere hovered there through
+        EXPLORE while the three-finger hold crept and let go (docs/results.md). Returns the
+        plan and the approach step (3,), m, of the active finger."""
+        a = jnp.maximum(ph.active, 0)
+        speed = params.gait.seek_speed_m_s
+        free = ((ph.active >= 0) & ((ph.phase == gait.EXPLORE) | (ph.phase == gait.REGRIP)) & (speed > 0)
+                & (est.force_n[a] < SEEK_FORCE_FRACTION * params.controller.touch_force_n))
+        towards = unit(obj_pos - hand.centres[a])
+        direction = fplan.direction.at[a].set(jnp.where(free, towards, fplan.direction[a]))
+        step = jnp.where(free, speed * self.spec.control_dt_s, 0.0) * towards
+        return fplan._replace(direction=direction), step
 
     def pose_targets(self, reference: tuple[jax.Array, jax.Array], obj_pos: jax.Array, obj_quat: jax.Array,
                      ph: gait.GaitPhase, est: local_controller.ContactEstimate) -> PoseTargets:

@@ -171,3 +171,51 @@ def test_every_finger_but_a_returning_one_follows_eq1(hand):
             np.testing.assert_array_equal(np.asarray(got_dp)[active], 0.0)
             np.testing.assert_array_equal(np.asarray(got_dp)[~active], np.asarray(dp)[~active])
             np.testing.assert_array_equal(np.asarray(got_extra)[active], -1.0)
+
+
+def test_a_finger_that_feels_no_touch_seeks_the_object_centre_in_explore_and_regrip_only(hand, params):
+    """Controller.seek: the active finger whose filtered force reads under a quarter of the
+    touch force pushes towards the tracked object centre and steps that way at
+    gait.seek_speed_m_s; touching, in another phase, or passive, it keeps the plan."""
+    from mjx_regrasp.controller import kinematics as K
+    from mjx_regrasp.controller.force_planner import plan
+    from mjx_regrasp.controller.local_controller import ContactEstimate
+
+    kin, _, clean = hand
+    ctl = controller_mod.Controller(RETURN, kin)
+    sch = ctl.schedule
+    hs = K.hand_state(kin, clean.joint_pos_rad)
+    normals = jnp.tile(jnp.array([0.0, 0.0, 1.0]), (4, 1))  # the last felt normals: not towards the object
+    fplan = plan(hs.centres, normals, jnp.ones(4, bool), 2.0, 0.1)
+    obj = clean.object_pos_m
+    p = params.controller
+    start = sch.fixed + sch.settle
+    explore = sch.relax + sch.move + sch.ret
+    phases = {gait.MOVE: sch.relax + 2, gait.RETURN: sch.relax + sch.move + 2, gait.EXPLORE: explore + 2,
+              gait.REGRIP: explore + sch.explore}
+    for phase, tau in phases.items():
+        ph = gait.at(sch, jnp.asarray(start + tau), RETURN.gait.rotation_step_rad)
+        assert int(ph.phase) == phase
+        a = int(ph.active)
+        for force, seeks in ((0.0, True), (0.3 * float(p.touch_force_n), False), (float(p.touch_force_n), False)):
+            est = ContactEstimate(point_m=hs.centres, normal=normals, force_n=jnp.full(4, force),
+                                  in_contact=jnp.zeros(4, bool))
+            got, step = ctl.seek(fplan, ph, hs, est, obj, params)
+            seeks = seeks and phase in (gait.EXPLORE, gait.REGRIP)
+            towards = np.asarray(obj - hs.centres[a]) / np.linalg.norm(np.asarray(obj - hs.centres[a]))
+            want = np.asarray(fplan.direction).copy()
+            if seeks:
+                want[a] = towards
+            np.testing.assert_allclose(np.asarray(got.direction), want, atol=1e-6)
+            np.testing.assert_array_equal(np.asarray(got.magnitude_n), np.asarray(fplan.magnitude_n))
+            speed = float(params.gait.seek_speed_m_s)
+            np.testing.assert_allclose(np.asarray(step), towards * speed * RETURN.control_dt_s if seeks else 0.0,
+                                       atol=1e-9)
+    # at a speed of 0, the paper's controller: the plan as it was, and no step
+    ph = gait.at(sch, jnp.asarray(start + phases[gait.EXPLORE]), RETURN.gait.rotation_step_rad)
+    est = ContactEstimate(point_m=hs.centres, normal=normals, force_n=jnp.zeros(4), in_contact=jnp.zeros(4, bool))
+    paper = params._replace(gait=params_of(GaitConfig.of_preset("paper")))
+    assert float(paper.gait.seek_speed_m_s) == 0
+    got, step = ctl.seek(fplan, ph, hs, est, obj, paper)
+    np.testing.assert_array_equal(np.asarray(got.direction), np.asarray(fplan.direction))
+    np.testing.assert_array_equal(np.asarray(step), 0.0)
