@@ -203,9 +203,9 @@ class Controller:
              obj_pos: jax.Array, params: ControlParams) -> tuple[ForcePlan, jax.Array]:
         """The active finger in EXPLORE or REGRIP that feels no touch (its filtered force under
         SEEK_FORCE_FRACTION of the touch force) pushes towards the tracked object centre, not
-        along the contact normal it last felt (its tip has turned since), and approaches at
-        gait.seek_speed_m_s beside the force loop (alone it closes 0.03 mm a cycle); at
-        a speed of 0 the paper's force loop alone.
+        along the contact normal it last felt (a direction that needs no touch),
+        and approaches at gait.seek_speed_m_s beside the force loop (alone it closes 0.03 mm a
+        cycle); at a speed of 0 the paper's force loop alone.
         Why: a thumb that RETURN brings down 1 mm above a 6 cm sphere hovered there through
         EXPLORE while the three-finger hold crept and let go (docs/results.md). Returns the
         plan and the approach step (3,), m, of the active finger."""
