@@ -68,10 +68,9 @@ def main() -> None:
             if not ok.any():
                 continue
             at = {f: np.array([log[f][e][ends[e]] for e in np.flatnonzero(ok)]) for f in FIELDS}
-            scale = {"position_error_m": 1e3, "estimate_pos_error_m": 1e3}
             for f in FIELDS:
-                unit = "mm" if f in scale else "mrad"
-                v = at[f] * scale.get(f, 1e3)
+                unit = "mm" if f.endswith("_m") else "mrad"
+                v = at[f] * 1e3  # m -> mm, rad -> mrad
                 print(f"  {f:24s} mean at cycle ends [{unit}] {np.round(v.mean(0), 2)}"
                       f"  growth {growth(v):+.3f} {unit}/cycle")
             theta = 4 * np.arange(1, args.cycles + 1) * abs(step)

@@ -180,6 +180,7 @@ def test_a_finger_that_feels_no_touch_seeks_the_object_centre_in_explore_and_reg
     from mjx_regrasp.controller import kinematics as K
     from mjx_regrasp.controller.force_planner import plan
     from mjx_regrasp.controller.local_controller import ContactEstimate
+    from mjx_regrasp.controller.spatial import unit
 
     kin, _, clean = hand
     ctl = controller_mod.Controller(RETURN, kin)
@@ -202,7 +203,7 @@ def test_a_finger_that_feels_no_touch_seeks_the_object_centre_in_explore_and_reg
                                   in_contact=jnp.zeros(4, bool))
             got, step = ctl.seek(fplan, ph, hs, est, obj, params)
             seeks = seeks and phase in (gait.EXPLORE, gait.REGRIP)
-            towards = np.asarray(obj - hs.centres[a]) / np.linalg.norm(np.asarray(obj - hs.centres[a]))
+            towards = np.asarray(unit(obj - hs.centres[a]))
             want = np.asarray(fplan.direction).copy()
             if seeks:
                 want[a] = towards
