@@ -55,12 +55,12 @@
 
   <sensor>
     <contact name="th_touch" geom1="th_tip" geom2="object" num="1" reduce="mindist"
-             data="found force pos normal"/>
+             data="found force pos normal tangent"/>
     <contact name="ff_touch" geom1="ff_tip" geom2="object" num="1" reduce="mindist"
-             data="found force pos normal"/>
+             data="found force pos normal tangent"/>
     <contact name="mf_touch" geom1="mf_tip" geom2="object" num="1" reduce="mindist"
-             data="found force pos normal"/>
+             data="found force pos normal tangent"/>
     <contact name="rf_touch" geom1="rf_tip" geom2="object" num="1" reduce="mindist"
-             data="found force pos normal"/>
+             data="found force pos normal tangent"/>
   </sensor>
 </mujoco>

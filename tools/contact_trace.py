@@ -1,8 +1,8 @@
 """Cycle by cycle through an episode: each finger's planned, measured and true normal force,
-true contact, and the object's error against its target (position, and orientation as a
-rotation vector in the object's own frame), on C MuJoCo with every cycle logged. Shows which
-finger lets go and about which axis the object turns away, where tools/limit_check.py finds
-no joint at a limit.
+its true tangential against normal force, true contact, and the object's error against its
+target (position, and orientation as a rotation vector in the object's own frame), on C MuJoCo
+with every cycle logged. Shows which finger lets go and about which axis the object turns
+away, where tools/limit_check.py finds no joint at a limit.
 
   .venv/bin/python tools/contact_trace.py --set object.shape=cylinder \\
       --set "object.half_extents_m=[0.02,0.02,0.025]" --every 20
@@ -45,6 +45,7 @@ def main() -> None:
         active = FINGERS[r["active"]] if r["active"] >= 0 else "-"
         print(f"{c:5d} {gait.PHASES[r['phase']]:7s} active {active} planned {np.round(r['planned_force_n'], 2)}"
               f" measured {np.round(r['measured_force_n'], 2)} true {np.round(r['true_force_n'], 2)}"
+              f" tangential/normal {np.round(r['true_tangential_n'] / np.maximum(r['true_force_n'], 1e-9), 2)}"
               f" contact {r['in_contact'].astype(int)}"
               f" pos err mm {np.round((r['object_pos_m'] - r['target_pos_m']) * 1e3, 2)}"
               f" rot err (object frame) mrad {np.round(err_obj[c] * 1e3, 1)}")

@@ -32,7 +32,8 @@ def main(argv=None):
     for second in range(a.seconds + 1):
         view = MjView.of(d)
         pos, _ = scene_mod.object_pose_palm(sc, view)
-        _, force, cpos, _ = true_contacts(sc, view)
+        c = true_contacts(sc, view)
+        force, cpos = c.force_n, c.pos_m
         rel = np.asarray(cpos) - np.asarray(pos)
         elev = np.degrees(np.arcsin(np.clip(rel[:, 1] / np.maximum(np.linalg.norm(rel, axis=1), 1e-9), -1, 1)))
         y = float(pos[1])

@@ -216,6 +216,13 @@ class ControllerConfig(Section):
     _key = "controller"
     grip_force_n: float = _field(2.0, 0.1, 5.0, traced=True, doc="mean planned force of the passive fingers")
     touch_force_n: float = _field(0.1, 0.0, 1.0, traced=True, doc="the exploring finger's normal force (paper: 0.1)")
+    grip_per_load: float = _field(2.0, 0.0, 100.0, traced=True,
+                                  doc="the load-following grip: N of mean passive force per N of load the fingertips "
+                                      "carry (controller/grip.py)")
+    load_filter_alpha: float = _field(0.05, 0.0, 1.0, lo_open=True, traced=True,
+                                      doc="EMA weight of the summed fingertip forces (the load)")
+    grip_rise_n_s: float = _field(20.0, 0.0, 1000.0, traced=True, doc="fastest rise of the load-following grip")
+    grip_fall_n_s: float = _field(2.0, 0.0, 1000.0, traced=True, doc="fastest fall of the load-following grip")
     kp_pos: float = _field(0.8, 0.0, 1.0, traced=True, doc="fraction of the eq. 1 displacement commanded per cycle")
     explorer_eq1_weight: float = _field(1.0, 0.0, 1.0, traced=True,
                                         doc="share of eq. 1's displacement the exploring finger takes in EXPLORE "
@@ -267,11 +274,13 @@ class ExplorationConfig(Section):
 # "regrasp", the default: the thumb's visit first, then the fore, ring and middle fingers, each
 # relaxed finger returned to its release direction after MOVE (RETURN: no finger is carried
 # step after step onto its joint limits; docs/results.md) and, where it then feels no touch,
-# brought to the surface (seek_speed_m_s); "paper": the paper's gait, R, M, F, T without RETURN
-# or the seek (reproduce fig5-7 and sweeps/paper.toml use it)
+# brought to the surface (seek_speed_m_s), and a grip that follows the load the fingertips carry
+# (load_grip_max_n); "paper": the paper's gait, R, M, F, T without RETURN, the seek or the
+# load-following grip (reproduce fig5-7 and sweeps/paper.toml use it)
 GAIT_PRESETS = {
-    "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True, "seek_speed_m_s": 0.01},
-    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0},
+    "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True, "seek_speed_m_s": 0.01,
+                "load_grip_max_n": 4.0},
+    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0, "load_grip_max_n": 0.0},
 }
 
 
@@ -282,7 +291,8 @@ class GaitConfig(Section):
     _key = "gait"
     _presets = GAIT_PRESETS
     preset: str = _field("regrasp", choices=tuple(GAIT_PRESETS),
-                         doc="named defaults of order, reposition and seek_speed_m_s (GAIT_PRESETS); keys set "
+                         doc="named defaults of order, reposition, seek_speed_m_s and load_grip_max_n "
+                             "(GAIT_PRESETS); keys set "
                              "beside it win")
     order: tuple[str, ...] = _field(tuple(GAIT_PRESETS["regrasp"]["order"]), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
@@ -312,6 +322,10 @@ class GaitConfig(Section):
                                        "tracked object centre at this speed while its filtered force reads under a "
                                        "quarter of the touch force (0: the paper's force loop alone, along the "
                                        "normal it last felt)")
+    load_grip_max_n: float = _field(GAIT_PRESETS["regrasp"]["load_grip_max_n"], 0.0, 5.0, traced=True,
+                                    doc="beyond the paper: the ceiling of a grip that follows the load the "
+                                        "fingertips carry (controller/grip.py; at or below controller.grip_force_n: "
+                                        "the paper's constant grip)")
 
     @classmethod
     def of_preset(cls, preset: str, **fields) -> GaitConfig:

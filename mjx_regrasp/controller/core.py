@@ -4,6 +4,7 @@ Per control cycle, as the paper's block diagram (and `Controller.step`) reads:
 
     gait phase -> hand state (FK of the measured joints, once) -> contact estimate
     -> object-state estimate (odometry of the passive contacts + vision, estimation.py)
+    -> grip (beyond the paper: it follows the load the fingertips carry, grip.py)
     -> force plan (blended between the four- and three-finger plans while a finger
        relaxes or regrips; beyond the paper, an active finger that feels no touch seeks
        the tracked object centre) -> eq. 1 displacements toward the target pose
@@ -25,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_regrasp.config.schema import FINGERS
-from mjx_regrasp.controller import estimation, exploration, gait, grasp_quality, local_controller, reposition
+from mjx_regrasp.controller import estimation, exploration, gait, grasp_quality, grip, local_controller, reposition
 from mjx_regrasp.controller import kinematics as K
 from mjx_regrasp.controller.force_planner import ForcePlan, friction_plan, plan
 from mjx_regrasp.controller.observation import Observation
@@ -49,6 +50,7 @@ class ControllerCarry(NamedTuple):
     ref_quat: jax.Array | None  # (4,)
     phi_s_ref: jax.Array  # (4,) phi_s of each three-finger set (all but finger i) at release
     release: reposition.ReleaseMemory  # fingertip directions at release (kept with gait.reposition)
+    grip: grip.GripState
 
 
 class ControlInfo(NamedTuple):
@@ -130,7 +132,7 @@ class Controller:
         return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es,
                                ref_pos_m=obs.object_pos_m if own else None,
                                ref_quat=obs.object_quat if own else None,
-                               phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init())
+                               phi_s_ref=jnp.ones(len(FINGERS)), release=reposition.init(), grip=grip.init(params))
 
     def reference(self, c: ControllerCarry) -> tuple[jax.Array, jax.Array]:
         """The believed pose at release, the one place it is held: the filter's reference with
@@ -148,7 +150,9 @@ class Controller:
         hand = K.hand_state(self.kin, obs.joint_pos_rad)
         local, est = local_controller.estimate_contacts(self.kin, p, c.local, obs, hand)
         es, obj_pos, obj_quat = self.estimate_object(c.estimator, obs, ph, hand, est, params)
-        fplan, dx_seek = self.seek(self.force_plan(est, ph, params), ph, hand, est, obj_pos, params)
+        grip_state = grip.step(c.grip, obs, ph, params, self.spec.control_dt_s)
+        fplan, dx_seek = self.seek(self.force_plan(est, ph, grip_state.grip_n, params), ph, hand, est, obj_pos,
+                                   params)
         pose = self.pose_targets(self.reference(c._replace(estimator=es)), obj_pos, obj_quat, ph, est)
         q, sigma_min, phi_s_ref = self.quality(c.phi_s_ref, hand, est, ph, t, params)
         ex, slide = self.explore(c.explore, ph, q, est, key, params.explore)
@@ -160,7 +164,8 @@ class Controller:
         own = self.own_reference
         carry = ControllerCarry(local=local, explore=ex, estimator=es,
                                 ref_pos_m=pose.ref_pos_m if own else None,
-                                ref_quat=pose.ref_quat if own else None, phi_s_ref=phi_s_ref, release=release)
+                                ref_quat=pose.ref_quat if own else None, phi_s_ref=phi_s_ref, release=release,
+                                grip=grip_state)
         info = ControlInfo(phase=ph, planned_force_n=fplan.magnitude_n, estimated_force_n=est.force_n,
                            contact_m=est.point_m, target_pos_m=pose.ref_pos_m, target_quat=pose.target_quat,
                            phi_m=q.phi_m, phi_s=q.phi_s, sigma_min=sigma_min, phi=q.phi,
@@ -185,18 +190,19 @@ class Controller:
         es = estimation.step(cfg, params.estimator, es, obs, odo, holding)
         return es, es.pos_m, es.quat
 
-    def force_plan(self, est: local_controller.ContactEstimate, ph: gait.GaitPhase, params: ControlParams) -> ForcePlan:
+    def force_plan(self, est: local_controller.ContactEstimate, ph: gait.GaitPhase, grip_n: jax.Array,
+                   params: ControlParams) -> ForcePlan:
         """Forces through the passive contacts' centroid (or, `controller.force_plan =
         "friction"`, the three-finger sets' internal forces furthest inside the friction
-        cones); the active finger at the touch force."""
+        cones), their mean the grip; the active finger at the touch force."""
         p = params.controller
         is_active = jnp.arange(len(FINGERS)) == ph.active
-        p4 = plan(est.point_m, est.normal, jnp.ones(len(FINGERS), bool), p.grip_force_n, p.touch_force_n)
+        p4 = plan(est.point_m, est.normal, jnp.ones(len(FINGERS), bool), grip_n, p.touch_force_n)
         if self.spec.controller.force_plan == "friction":
-            p3 = friction_plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n,
+            p3 = friction_plan(est.point_m, est.normal, ~is_active, grip_n, p.touch_force_n,
                                p.friction_plan_min_share, p.friction_plan_sharpness)
         else:
-            p3 = plan(est.point_m, est.normal, ~is_active, p.grip_force_n, p.touch_force_n)
+            p3 = plan(est.point_m, est.normal, ~is_active, grip_n, p.touch_force_n)
         return _blend_plans(p3, p4, ph.blend)
 
     def seek(self, fplan: ForcePlan, ph: gait.GaitPhase, hand: K.HandState, est: local_controller.ContactEstimate,

@@ -15,14 +15,16 @@ import jax
 
 class Observation(NamedTuple):
     """Per fingertip in FINGERS order (T, F, M, R), palm frame. The force is read every
-    cycle (noise included); a contact is reported (in_contact) where that reading exceeds the
-    touch threshold, and only then are its position and normal given (else zeros). The
-    object pose is the last vision frame delivered (`vision_fresh`: a new one this cycle)."""
+    cycle (noise included), as its normal part and as a vector; a contact is reported
+    (in_contact) where the normal reading exceeds the touch threshold, and only then are its
+    position and normal given (else zeros). The object pose is the last vision frame
+    delivered (`vision_fresh`: a new one this cycle)."""
 
     in_contact: jax.Array  # (4,) bool, from the measured force
     contact_pos_m: jax.Array  # (4, 3) tactile array
     contact_normal: jax.Array  # (4, 3) unit, tip centre -> contact point
     normal_force_n: jax.Array  # (4,) scalar normal force reading
+    contact_force_n: jax.Array  # (4, 3) force on the object (3-axis tip sensor; normal part: normal_force_n)
     object_pos_m: jax.Array  # (3,) visual tracking (latest delivered frame)
     object_quat: jax.Array  # (4,) visual tracking, w x y z
     vision_fresh: jax.Array  # () bool: the vision frame was delivered this cycle

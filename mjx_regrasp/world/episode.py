@@ -66,6 +66,7 @@ class LogRow(NamedTuple):
     planned_force_n: jax.Array  # (4,)
     measured_force_n: jax.Array  # (4,) noisy reading
     true_force_n: jax.Array  # (4,)
+    true_tangential_n: jax.Array  # (4,) magnitude of the true tangential contact force
     object_pos_m: jax.Array  # (3,) true, palm frame
     object_quat: jax.Array  # (4,) true, palm frame
     believed_pos_m: jax.Array  # (3,) the pose the controller used (the estimator's belief, or vision without it)
@@ -159,7 +160,7 @@ class Episode:
 
     def _truth(self, s: EpisodeState, d, info: ControlInfo, obs: Observation) -> scoring.Truth:
         pos, quat = scene_mod.object_pose_palm(self.scene, d)
-        found, force, cpos, _ = true_contacts(self.scene, d)
+        c = true_contacts(self.scene, d)
         welded = s.t < self.schedule.fixed  # this cycle's physics ran with the weld on
         ref_pos = jnp.where(welded, pos, s.score.release_pos_m)
         ref_quat = jnp.where(welded, quat, s.score.release_quat)
@@ -170,7 +171,8 @@ class Episode:
         est_pos_err, est_rot_err = estimation.pose_error(pos_seen, quat_seen, info.object_pos_m, info.object_quat)
         vis_pos_err, vis_rot_err = estimation.pose_error(pos_seen, quat_seen, obs.object_pos_m, obs.object_quat)
         return scoring.Truth(
-            pos=pos, quat=quat, found=found, force=force, contact=cpos,
+            pos=pos, quat=quat, found=c.found, force=c.force_n,
+            tangential=jnp.linalg.norm(c.tangential_n, axis=-1), contact=c.pos_m,
             pos_err=jnp.linalg.norm(pos - ref_pos),
             ori_err=jnp.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(target_quat), quat))),
             rotation_step=rotation_about_x(quat_seen, quat), target_pos=ref_pos, target_quat=target_quat,
@@ -181,7 +183,8 @@ class Episode:
         contact_obj = (tr.contact - tr.pos) @ quat_to_mat(tr.quat)  # object frame: R^T (p - o)
         return LogRow(
             t=s.t, phase=info.phase.phase, active=info.phase.active, planned_force_n=info.planned_force_n,
-            measured_force_n=obs.normal_force_n, true_force_n=tr.force, object_pos_m=tr.pos, object_quat=tr.quat,
+            measured_force_n=obs.normal_force_n, true_force_n=tr.force, true_tangential_n=tr.tangential,
+            object_pos_m=tr.pos, object_quat=tr.quat,
             believed_pos_m=info.object_pos_m, believed_quat=info.object_quat, vision_pos_m=obs.object_pos_m,
             vision_quat=obs.object_quat, vision_fresh=obs.vision_fresh,
             target_pos_m=tr.target_pos, rotation_rad=s.score.acc["rotation_achieved_rad"] + tr.rotation_step,

@@ -43,7 +43,7 @@ def hold_rollout(scene: Scene, d0, episode: jax.Array, fixed_cycles: int, hold_c
         d = scene_mod.set_object_fixed(scene, d, fixed)
         d = scene_mod.step(scene, d, z)
         sens, obs = observe(scene, sens, d, jax.random.fold_in(key, t), noise, t)
-        _, force, _, _ = true_contacts(scene, d)
+        force = true_contacts(scene, d).force_n
         pos, _ = scene_mod.object_pose_palm(scene, d)
         return (d, sens), HoldTrace(obs=obs, true_force_n=force, object_pos_m=pos, fixed=fixed)
 

@@ -173,8 +173,8 @@ def make_index(m: mujoco.MjModel) -> SceneIndex:
     touch = []
     for f in FINGERS:
         s = m.sensor(f"{f}_touch")
-        if s.type[0] != mujoco.mjtSensor.mjSENS_CONTACT or s.dim[0] != 10:
-            raise ModelError(f"sensor {f}_touch must be a contact sensor with data='found force pos normal'")
+        if s.type[0] != mujoco.mjtSensor.mjSENS_CONTACT or s.dim[0] != 13:
+            raise ModelError(f"sensor {f}_touch must be a contact sensor with data='found force pos normal tangent'")
         touch.append(s.adr[0])
     palm_pos, palm_rot = palm_pose(m)
     return SceneIndex(

@@ -36,6 +36,7 @@ class Truth(NamedTuple):
     quat: jax.Array
     found: jax.Array
     force: jax.Array
+    tangential: jax.Array  # (4,) tangential force magnitude
     contact: jax.Array
     pos_err: jax.Array
     ori_err: jax.Array

@@ -2,8 +2,9 @@
 
 Per fingertip (FINGERS order T, F, M, R): a contact flag, the contact position in the
 palm frame (tactile array), the contact normal from the known fingertip geometry
-(tip centre -> contact point) and the scalar normal-force magnitude; the object pose
-(visual tracking); the joint angles (encoders).
+(tip centre -> contact point), the normal-force magnitude and the whole force vector (a
+three-axis fingertip force sensor); the object pose (visual tracking); the joint angles
+(encoders).
 
 The error model (config `noise.*`, every number traced):
 - white Gaussian noise on every reading, from the cycle's key;
@@ -19,7 +20,11 @@ The error model (config `noise.*`, every number traced):
   reported every cycle, and a contact is reported where that reading exceeds
   `touch_threshold_n`. Tactile position and normal are reported (else zeros) only then; a
   false positive's position is the fingertip centre plus noise, as a pad touched by nothing
-  reports noise.
+  reports noise;
+- the force vector (every cycle, palm frame): the normal reading above along the contact
+  normal, and the true tangential force with `force_std_n` noise on each of the contact
+  frame's tangent axes (without contact, the fingertip's own axes), the tangential noise drawn
+  from a stream of its own so that every other reading keeps its draws.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from mjx_regrasp.world.params import NoiseParams
 from mjx_regrasp.world.scene import Scene, object_pose_palm
 
 CALIBRATION_STREAM = 0x5EED  # fold_in tag of the episode key for the biases (not a cycle index)
+TANGENTIAL_STREAM = 0x7A46  # fold_in tag of the cycle key for the tangential force's noise
 
 
 class Calibration(NamedTuple):
@@ -55,18 +61,35 @@ class SensorState(NamedTuple):
     held_quat: jax.Array  # (4,)
 
 
-def true_contacts(scene: Scene, d) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """Noise-free (found, normal force, contact position in palm frame, tip centres)."""
+class Contacts(NamedTuple):
+    """Noise-free contact state of the four fingertips (palm frame)."""
+
+    found: jax.Array  # (4,) bool
+    force_n: jax.Array  # (4,) normal force
+    tangential_n: jax.Array  # (4, 2) tangential force on the contact frame's two tangent axes
+    frame: jax.Array  # (4, 3, 3) the contact frame's rows (normal tip -> object, tangent, their cross), palm frame
+    pos_m: jax.Array  # (4, 3) contact position
+    centres_m: jax.Array  # (4, 3) fingertip sphere centres
+
+    def force_on_object_n(self, tangential_n: jax.Array | None = None) -> jax.Array:
+        """(4, 3) each fingertip's force on the object, palm frame (with other tangential components: noisy)."""
+        t = self.tangential_n if tangential_n is None else tangential_n
+        return jnp.einsum("fk,fki->fi", jnp.concatenate([self.force_n[:, None], t], axis=1), self.frame)
+
+
+def true_contacts(scene: Scene, d) -> Contacts:
     idx = scene.index
-    adr = jnp.asarray(idx.touch_adr)[:, None] + jnp.arange(10)[None]
-    raw = d.sensordata[adr]  # (4, 10): found, force(3, contact frame), pos(3), normal(3)
+    adr = jnp.asarray(idx.touch_adr)[:, None] + jnp.arange(13)[None]
+    raw = d.sensordata[adr]  # (4, 13): found, force(3, contact frame), pos(3), normal(3), tangent(3)
     found = raw[:, 0] > 0
-    force = jnp.where(found, jnp.abs(raw[:, 1]), 0.0)
     rot = jnp.asarray(idx.palm_rot.T)
     palm = jnp.asarray(idx.palm_pos)
-    pos = (raw[:, 4:7] - palm) @ rot.T
-    centres = (d.site_xpos[jnp.asarray(idx.tip_sites)] - palm) @ rot.T
-    return found, force, pos, centres
+    normal, tangent = raw[:, 7:10] @ rot.T, raw[:, 10:13] @ rot.T
+    frame = jnp.stack([normal, tangent, jnp.cross(normal, tangent)], axis=1)
+    return Contacts(found=found, force_n=jnp.where(found, jnp.abs(raw[:, 1]), 0.0),
+                    tangential_n=jnp.where(found[:, None], raw[:, 2:4], 0.0), frame=frame,
+                    pos_m=(raw[:, 4:7] - palm) @ rot.T,
+                    centres_m=(d.site_xpos[jnp.asarray(idx.tip_sites)] - palm) @ rot.T)
 
 
 def _random_unit(key: jax.Array, shape) -> jax.Array:
@@ -112,13 +135,18 @@ def observe(scene: Scene, s: SensorState, d, key: jax.Array, noise: NoiseParams,
             t: jax.Array) -> tuple[SensorState, Observation]:
     """The readings of one physics state in cycle t; `noise` (params.NoiseParams) are traced arrays."""
     cal = s.calibration
-    found, force, pos, centres = true_contacts(scene, d)
+    c = true_contacts(scene, d)
+    found, force, pos, centres = c.found, c.force_n, c.pos_m, c.centres_m
     k_pos, k_force, k_vision, k_joint = jax.random.split(key, 4)
     idx = scene.index
     tip_rot = jnp.asarray(idx.palm_rot.T) @ d.site_xmat[jnp.asarray(idx.tip_sites)].reshape(-1, 3, 3)  # palm<-tip
     pos = jnp.where(found[:, None], pos, centres) + jnp.einsum("fij,fj->fi", tip_rot, cal.contact_local_m)
     pos = pos + noise.contact_pos_std_m * jax.random.normal(k_pos, pos.shape)
     force = force + noise.force_std_n * jax.random.normal(k_force, force.shape)
+    tangential = c.tangential_n + noise.force_std_n * jax.random.normal(jax.random.fold_in(key, TANGENTIAL_STREAM),
+                                                                        c.tangential_n.shape)
+    frame = jnp.where(found[:, None, None], c.frame, jnp.swapaxes(tip_rot, 1, 2)[:, [2, 0, 1]])
+    force_vec = jnp.einsum("fk,fki->fi", jnp.concatenate([force[:, None], tangential], axis=1), frame)
     in_contact = force > noise.touch_threshold_n
     normal = unit(pos - centres)
     mask = in_contact[:, None]
@@ -138,6 +166,7 @@ def observe(scene: Scene, s: SensorState, d, key: jax.Array, noise: NoiseParams,
         contact_pos_m=jnp.where(mask, pos, 0.0),
         contact_normal=jnp.where(mask, normal, 0.0),
         normal_force_n=force,
+        contact_force_n=force_vec,
         object_pos_m=held_pos,
         object_quat=held_quat,
         vision_fresh=fresh,

@@ -81,6 +81,7 @@ def _run(world, overrides=(), latency=0, creep_factors=True):
     _, _, tips, fp, fq, fresh = world
     obs = Observation(in_contact=jnp.ones((CYCLES, 4), bool), contact_pos_m=jnp.zeros((CYCLES, 4, 3)),
                       contact_normal=jnp.zeros((CYCLES, 4, 3)), normal_force_n=jnp.zeros((CYCLES, 4)),
+                      contact_force_n=jnp.zeros((CYCLES, 4, 3)),
                       object_pos_m=jnp.asarray(fp), object_quat=jnp.asarray(fq), vision_fresh=jnp.asarray(fresh),
                       joint_pos_rad=jnp.zeros((CYCLES, 17)))
     s0 = estimation.init(jax.tree.map(lambda x: x[0], obs), p, latency)
@@ -242,7 +243,8 @@ def test_step_is_the_same_under_vmap_and_jit():
     cfg = EstimatorConfig()
     p = params_of(cfg)
     obs = Observation(in_contact=jnp.ones(4, bool), contact_pos_m=jnp.zeros((4, 3)), contact_normal=jnp.zeros((4, 3)),
-                      normal_force_n=jnp.zeros(4), object_pos_m=jnp.asarray(world[3][50]),
+                      normal_force_n=jnp.zeros(4), contact_force_n=jnp.zeros((4, 3)),
+                      object_pos_m=jnp.asarray(world[3][50]),
                       object_quat=jnp.asarray(world[4][50]), vision_fresh=jnp.asarray(True),
                       joint_pos_rad=jnp.zeros(17))
     s = estimation.init(obs, p, 0)
@@ -299,7 +301,8 @@ def test_rolling_odometry_sees_the_whole_turn_where_the_tip_centres_see_part():
     cfg_roll, cfg_tips = load_config().estimator, load_config(overrides=["estimator.odometry=tips"]).estimator
     p = params_of(cfg_roll)
     obs = Observation(in_contact=jnp.ones(4, bool), contact_pos_m=jnp.zeros((4, 3)), contact_normal=jnp.zeros((4, 3)),
-                      normal_force_n=jnp.zeros(4), object_pos_m=jnp.asarray(o), object_quat=jnp.array([1.0, 0, 0, 0]),
+                      normal_force_n=jnp.zeros(4), contact_force_n=jnp.zeros((4, 3)),
+                      object_pos_m=jnp.asarray(o), object_quat=jnp.array([1.0, 0, 0, 0]),
                       vision_fresh=jnp.asarray(False), joint_pos_rad=jnp.zeros(17))
     s0 = estimation.init(obs, p, 0)
     turned = {}

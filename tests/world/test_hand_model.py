@@ -105,5 +105,6 @@ def test_the_controller_tests_hand_is_the_mjcf_hand_and_its_grasp(cfg):
     with np.load(hand_fixture.PATH) as stored:
         assert sorted(stored.files) == sorted(now), "rewrite it: MJX_REGRASP_WRITE_FIXTURES=1 pytest -k fixture"
         for k, v in now.items():
-            np.testing.assert_allclose(stored[k], v, atol=SOLVER_FORCE_TOL_N if k == "obs.normal_force_n" else 1e-6,
+            tol = SOLVER_FORCE_TOL_N if k in ("obs.normal_force_n", "obs.contact_force_n") else 1e-6
+            np.testing.assert_allclose(stored[k], v, atol=tol,
                                        err_msg=f"{k}: MJX_REGRASP_WRITE_FIXTURES=1 writes it")

@@ -66,7 +66,8 @@ def observe_fn(scene):
 
 
 def _c_contacts(scene, md):
-    """Per finger: normal force (mj_contactForce), position and normal (tip -> object), world."""
+    """Per finger: normal force (mj_contactForce), position, normal (tip -> object) and the
+    whole force on the object, world."""
     m = scene.mj_model
     obj = m.geom(scene_mod.OBJECT_GEOM).id
     out = {}
@@ -77,8 +78,8 @@ def _c_contacts(scene, md):
             if {c.geom1, c.geom2} == {tip, obj}:
                 f6 = np.zeros(6)
                 mujoco.mj_contactForce(m, md, i, f6)
-                n = c.frame[:3] * (1 if c.geom1 == tip else -1)
-                out[f] = (f6[0], c.pos.copy(), n)
+                sign = 1 if c.geom1 == tip else -1  # the frame's normal points from geom1 to geom2
+                out[f] = (f6[0], c.pos.copy(), sign * c.frame[:3], sign * (f6[:3] @ c.frame.reshape(3, 3)))
     return out
 
 
@@ -92,8 +93,10 @@ def test_readings_match_c_mujoco(scene, held_state, mjx_state, observe_fn):
     assert set(ref) == set(FINGERS)
     assert bool(jnp.all(obs.in_contact))
     for i, f in enumerate(FINGERS):
-        force, pos, normal = ref[f]
+        force, pos, normal, vector = ref[f]
         assert float(obs.normal_force_n[i]) == pytest.approx(force, abs=FORCE_TOL_N)
+        np.testing.assert_allclose(np.asarray(obs.contact_force_n[i]), scene.index.palm_rot.T @ vector,
+                                   atol=FORCE_TOL_N)
         np.testing.assert_allclose(np.asarray(obs.contact_pos_m[i]), _to_palm(scene, pos), atol=POS_TOL_M)
         np.testing.assert_allclose(np.asarray(obs.contact_normal[i]), scene.index.palm_rot.T @ normal, atol=NORMAL_TOL)
     b = scene.index.object_body
@@ -104,6 +107,9 @@ def test_readings_match_c_mujoco(scene, held_state, mjx_state, observe_fn):
     mujoco.mju_mulQuat(ref_q, palm_q * np.array([1, -1, -1, -1]), held_state.xquat[b])
     np.testing.assert_allclose(np.abs(np.dot(np.asarray(obs.object_quat), ref_q)), 1.0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(obs.joint_pos_rad), held_state.qpos[scene.index.hand_qpos], atol=1e-6)
+    # the fingertips' forces carry the object's weight (palm -y is down; 0.5 s after release)
+    weight = scene.mj_model.body_subtreemass[b] * np.linalg.norm(scene.mj_model.opt.gravity)
+    np.testing.assert_allclose(np.asarray(obs.contact_force_n).sum(0), [0.0, weight, 0.0], atol=0.03)
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +127,7 @@ def test_no_contact_without_noise_reads_zero(free_state, observe_fn):
     assert not bool(jnp.any(obs.in_contact))
     assert float(jnp.abs(obs.contact_pos_m).max()) == 0.0
     assert float(jnp.abs(obs.normal_force_n).max()) == 0.0
+    assert float(jnp.abs(obs.contact_force_n).max()) == 0.0
 
 
 @functools.cache
@@ -207,6 +214,7 @@ def test_noise_has_configured_mean_and_sigma(scene, mjx_state, observe_fn):
     checks = [
         (batch.contact_pos_m - clean.contact_pos_m, noise.contact_pos_std_m),
         (batch.normal_force_n - clean.normal_force_n, noise.force_std_n),
+        (batch.contact_force_n - clean.contact_force_n, noise.force_std_n),  # isotropic: every palm axis
         (batch.object_pos_m - clean.object_pos_m, noise.object_pos_std_m),
         (batch.joint_pos_rad - clean.joint_pos_rad, noise.joint_angle_std_rad),
     ]
@@ -241,5 +249,6 @@ def test_both_backends_read_the_same(scene, warp_scene):
     wp = jax.tree.map(lambda x: x[0], jax.vmap(lambda dd: read(warp_scene, dd, jax.random.PRNGKey(0), NO_NOISE))(d))
     np.testing.assert_array_equal(np.asarray(jx.in_contact), np.asarray(wp.in_contact))
     np.testing.assert_allclose(np.asarray(jx.normal_force_n), np.asarray(wp.normal_force_n), atol=0.02)
+    np.testing.assert_allclose(np.asarray(jx.contact_force_n), np.asarray(wp.contact_force_n), atol=0.02)
     np.testing.assert_allclose(np.asarray(jx.contact_pos_m), np.asarray(wp.contact_pos_m), atol=1e-5)
     np.testing.assert_allclose(np.asarray(jx.contact_normal), np.asarray(wp.contact_normal), atol=1e-3)
