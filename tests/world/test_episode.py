@@ -127,3 +127,24 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
     # the worst orientation error of each direction within a quarter of the bound of the other's
     np.testing.assert_allclose(out[-1]["orientation_error_max_rad"], out[1]["orientation_error_max_rad"],
                                atol=ORIENTATION_BOUND_RAD / 4)
+
+
+def test_the_grip_rises_for_a_heavy_object_and_holds_it_where_the_constant_grip_lets_go(programs):
+    """A 200 g sphere (four times the paper's) through the thumb's and the fore finger's
+    visits: the fingertips' summed forces read its weight (about 2 N), the passive fingers' grip
+    rises towards 4 N and the hand holds it; at the paper's constant 2 N grip
+    (gait.load_grip_max_n = 0, the same program: it is traced) it slides out in the thumb's
+    visit (measured over one gait cycle: 32/32 held against 0/32, docs/results.md). On C MuJoCo."""
+    base = ["sim.impl=mujoco", f"gait.max_visits={SHARED_VISITS}", "object.mass_kg=0.2"]
+    out = {}
+    for ceiling in (None, 0.0):
+        cfg = load_config(overrides=base + ([] if ceiling is None else [f"gait.load_grip_max_n={ceiling}"]))
+        out[ceiling] = experiments.run_batch(cfg, 2, programs=programs)[:2]
+    (m, log), (m0, log0) = out[None], out[0.0]
+    assert not m["dropped"].any() and m0["dropped"].all()
+    move = (log["phase"] == gait.MOVE) & (log["active"] == 0)  # the thumb's MOVE: three fingers hold
+    grip = log["planned_force_n"][..., 1:][move].mean()  # the passive fingers' mean: the grip
+    d = load_config(overrides=base)
+    want = min(d.controller.grip_per_load * 0.2 * 9.81, d.gait.load_grip_max_n)  # the weight is the load
+    assert grip == pytest.approx(want, rel=0.1) and want > 1.5 * d.controller.grip_force_n
+    np.testing.assert_allclose(log0["planned_force_n"][..., 1:][move].mean(), d.controller.grip_force_n, rtol=0.02)
