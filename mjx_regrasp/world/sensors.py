@@ -71,10 +71,11 @@ class Contacts(NamedTuple):
     pos_m: jax.Array  # (4, 3) contact position
     centres_m: jax.Array  # (4, 3) fingertip sphere centres
 
-    def force_on_object_n(self, tangential_n: jax.Array | None = None) -> jax.Array:
-        """(4, 3) each fingertip's force on the object, palm frame (with other tangential components: noisy)."""
-        t = self.tangential_n if tangential_n is None else tangential_n
-        return jnp.einsum("fk,fki->fi", jnp.concatenate([self.force_n[:, None], t], axis=1), self.frame)
+
+def force_vector(normal_n: jax.Array, tangential_n: jax.Array, frame: jax.Array) -> jax.Array:
+    """(4, 3) force vectors from their normal (4,) and tangential (4, 2) components in the
+    contact frames (4, 3, 3)."""
+    return jnp.einsum("fk,fki->fi", jnp.concatenate([normal_n[:, None], tangential_n], axis=1), frame)
 
 
 def true_contacts(scene: Scene, d) -> Contacts:
@@ -146,7 +147,7 @@ def observe(scene: Scene, s: SensorState, d, key: jax.Array, noise: NoiseParams,
     tangential = c.tangential_n + noise.force_std_n * jax.random.normal(jax.random.fold_in(key, TANGENTIAL_STREAM),
                                                                         c.tangential_n.shape)
     frame = jnp.where(found[:, None, None], c.frame, jnp.swapaxes(tip_rot, 1, 2)[:, [2, 0, 1]])
-    force_vec = jnp.einsum("fk,fki->fi", jnp.concatenate([force[:, None], tangential], axis=1), frame)
+    force_vec = force_vector(force, tangential, frame)
     in_contact = force > noise.touch_threshold_n
     normal = unit(pos - centres)
     mask = in_contact[:, None]
