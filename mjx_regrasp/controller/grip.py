@@ -47,5 +47,6 @@ def step(s: GripState, obs: Observation, ph: gait.GaitPhase, params: ControlPara
     base = p.grip_force_n
     ceiling = jnp.maximum(params.gait.load_grip_max_n, base)
     target = jnp.clip(p.grip_per_load * jnp.linalg.norm(load), base, ceiling)
+    # between the last grip and a target inside [base, ceiling]: inside them too
     g = s.grip_n + jnp.clip(target - s.grip_n, -p.grip_fall_n_s * dt_s, p.grip_rise_n_s * dt_s)
-    return GripState(grip_n=jnp.where(held, base, jnp.clip(g, base, ceiling)), load_n=load)
+    return GripState(grip_n=jnp.where(held, base, g), load_n=load)
