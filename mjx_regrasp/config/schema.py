@@ -292,8 +292,7 @@ class GaitConfig(Section):
     _presets = GAIT_PRESETS
     preset: str = _field("regrasp", choices=tuple(GAIT_PRESETS),
                          doc="named defaults of order, reposition, seek_speed_m_s and load_grip_max_n "
-                             "(GAIT_PRESETS); keys set "
-                             "beside it win")
+                             "(GAIT_PRESETS); keys set beside it win")
     order: tuple[str, ...] = _field(tuple(GAIT_PRESETS["regrasp"]["order"]), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
     max_visits: int = _field(0, 0, 100_000, doc="stop after this many finger visits (0: all K cycles)")

@@ -60,7 +60,7 @@ def test_the_grip_rises_for_a_heavier_object_and_not_for_the_grasps_internal_for
         assert float(change) <= float(p.grip_rise_n_s) * SPEC.control_dt_s + 1e-6
         grips.append(float(s.grip_n))
     assert grips[0] == pytest.approx(base)  # a 3 N squeeze with no load: the base grip
-    assert grips[1] < grips[2] < grips[3] < grips[4] == pytest.approx(ceiling)  # 150 g to 300 g: it rises
+    assert grips[1] < grips[2] < grips[3] < grips[4] == pytest.approx(ceiling)  # 50 g to 300 g: it rises
 
 
 def test_while_the_fixture_holds_the_object_and_in_the_paper_preset_the_grip_is_constant(run):
