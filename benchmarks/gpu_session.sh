@@ -22,6 +22,7 @@ DEFAULT="split:warp:16384 ceiling:warp:65536 split:jax:16384 ceiling:jax:65536 p
 WORK=/tmp/gpu_out; mkdir -p "$WORK"
 if ! python3 -c "import mujoco.mjx" 2>/dev/null; then
   [ -f .gpu/small/install.sh ] || { echo "no mujoco here and no .gpu/ wheels: run benchmarks/gpu_wheels.sh" >&2; exit 2; }
+  mkdir -p /tmp/parts; for part in .gpu/p*/*; do [ -f "$part" ] && cp "$part" /tmp/parts/; done
   bash .gpu/small/install.sh
 fi
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
