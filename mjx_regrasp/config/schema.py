@@ -275,12 +275,15 @@ class ExplorationConfig(Section):
 # relaxed finger returned to its release direction after MOVE (RETURN: no finger is carried
 # step after step onto its joint limits; docs/results.md) and, where it then feels no touch,
 # brought to the surface (seek_speed_m_s), and a grip that follows the load the fingertips carry
-# (load_grip_max_n); "paper": the paper's gait, R, M, F, T without RETURN, the seek or the
-# load-following grip (reproduce fig5-7 and sweeps/paper.toml use it)
+# (load_grip_max_n), and the turn left to the fingers' visits while the thumb's visit holds
+# the object still (thumb_step_share); "paper": the paper's gait, R, M, F, T without RETURN,
+# the seek or the load-following grip, one step a visit (reproduce fig5-7 and
+# sweeps/paper.toml use it)
 GAIT_PRESETS = {
     "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True, "seek_speed_m_s": 0.01,
-                "load_grip_max_n": 4.0},
-    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0, "load_grip_max_n": 0.0},
+                "load_grip_max_n": 4.0, "thumb_step_share": 0.0},
+    "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0, "load_grip_max_n": 0.0,
+              "thumb_step_share": 1.0},
 }
 
 
@@ -291,8 +294,8 @@ class GaitConfig(Section):
     _key = "gait"
     _presets = GAIT_PRESETS
     preset: str = _field("regrasp", choices=tuple(GAIT_PRESETS),
-                         doc="named defaults of order, reposition, seek_speed_m_s and load_grip_max_n "
-                             "(GAIT_PRESETS); keys set beside it win")
+                         doc="named defaults of order, reposition, seek_speed_m_s, load_grip_max_n and "
+                             "thumb_step_share (GAIT_PRESETS); keys set beside it win")
     order: tuple[str, ...] = _field(tuple(GAIT_PRESETS["regrasp"]["order"]), choices=FINGERS)
     cycles: int = _field(1, 0, 1000, doc="K gait cycles (each visits every finger once)")
     max_visits: int = _field(0, 0, 100_000, doc="stop after this many finger visits (0: all K cycles)")
@@ -306,7 +309,8 @@ class GaitConfig(Section):
                                          "whatever the step)")
     regrip_cycles: int = _field(50, 1, 100_000)
     rotation_step_rad: float = _field(math.radians(5.0), -0.5, 0.5, traced=True,
-                                      doc="per visit, about the object's x axis (traced: steps of either sign "
+                                      doc="per finger visit on average (thumb_step_share: the thumb's visit's part), "
+                                          "about the object's x axis (traced: steps of either sign "
                                           "share a program, unless move_speed_rad_s sets MOVE's length from it)")
     reposition: bool = _field(GAIT_PRESETS["regrasp"]["reposition"],
                               doc="beyond the paper: after MOVE the relaxed finger lifts off and "
@@ -321,6 +325,10 @@ class GaitConfig(Section):
                                        "tracked object centre at this speed while its filtered force reads under a "
                                        "quarter of the touch force (0: the paper's force loop alone, along the "
                                        "normal it last felt)")
+    thumb_step_share: float = _field(GAIT_PRESETS["regrasp"]["thumb_step_share"], 0.0, 1.0,
+                                     doc="beyond the paper: the rotation steps the thumb's visit turns; the other "
+                                         "fingers' visits share the rest, so a gait cycle turns one step per finger "
+                                         "(1: the paper's step a visit; controller/gait.step_shares)")
     load_grip_max_n: float = _field(GAIT_PRESETS["regrasp"]["load_grip_max_n"], 0.0, 5.0, traced=True,
                                     doc="beyond the paper: the ceiling of a grip that follows the load the "
                                         "fingertips carry (controller/grip.py; at or below controller.grip_force_n: "

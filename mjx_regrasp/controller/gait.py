@@ -2,9 +2,12 @@
 
     FIXED   grasp with the object welded in the world (paper phase 1)
     SETTLE  released, all four fingers under force control (S_none, phase 2)
-    then for each of K gait cycles, for each finger X in `order` (default R, M, F, T):
+    then for each of K gait cycles, for each finger X in `order` (the paper's R, M, F, T):
       RELAX    X's planned force falls to the touch force          (S_X)
-      MOVE     the three passive fingers rotate the object one step (S_X)
+      MOVE     the three passive fingers rotate the object X's share of a step (S_X):
+               one step each in the paper's gait; beyond it (gait.thumb_step_share) the
+               thumb's visit may take less and the fingers' visits the rest, so a gait
+               cycle still turns the object one step per finger
       RETURN   (gait.reposition only, beyond the paper) X lifts off, returns to its
                contact direction at release and comes down to the surface (S_X)
       EXPLORE  X slides over the surface by Algorithm 1             (S_X)
@@ -53,6 +56,7 @@ class Schedule(NamedTuple):
     regrip: int
     visits: int
     order: tuple[int, ...]
+    shares: tuple[float, ...]  # per finger of `order`: its visit's MOVE in rotation steps (sum: len(order))
 
     @property
     def visit_len(self) -> int:
@@ -63,13 +67,27 @@ class Schedule(NamedTuple):
         return self.fixed + self.settle + self.visits * self.visit_len
 
 
+def step_shares(g) -> tuple[float, ...]:
+    """Per finger of g.order, the rotation steps its visit's MOVE turns: the thumb
+    gait.thumb_step_share, every other finger an equal part of the rest, so a gait cycle turns
+    len(order) steps whatever the share. Why less for the thumb: while it relaxes, the three
+    fingers that hold the object all press from one side and friction alone holds it
+    (docs/results.md, "the thumb's share of a step")."""
+    n = len(g.order)
+    if "th" not in g.order or n == 1:
+        return (1.0,) * n
+    rest = (n - g.thumb_step_share) / (n - 1)
+    return tuple(g.thumb_step_share if f == "th" else rest for f in g.order)
+
+
 def move_cycles(spec: ControllerSpec) -> int:
-    """MOVE's length: gait.move_cycles, or longer where gait.move_speed_rad_s asks a larger
-    step to turn at that mean speed."""
+    """MOVE's length: gait.move_cycles, or longer where gait.move_speed_rad_s asks the
+    largest visit's turn to go at that mean speed."""
     g = spec.gait
     if g.move_speed_rad_s <= 0:
         return g.move_cycles
-    return max(g.move_cycles, math.ceil(abs(g.rotation_step_rad) / (g.move_speed_rad_s * spec.control_dt_s) - 1e-9))
+    turn = abs(g.rotation_step_rad) * max(step_shares(g))
+    return max(g.move_cycles, math.ceil(turn / (g.move_speed_rad_s * spec.control_dt_s) - 1e-9))
 
 
 def schedule(spec: ControllerSpec) -> Schedule:
@@ -79,7 +97,7 @@ def schedule(spec: ControllerSpec) -> Schedule:
         ret=g.return_cycles if g.reposition else 0, move=move_cycles(spec),
         explore=spec.explore.max_cycles, regrip=g.regrip_cycles,
         visits=min(g.cycles * len(g.order), g.max_visits) if g.max_visits else g.cycles * len(g.order),
-        order=tuple(FINGERS.index(f) for f in g.order),
+        order=tuple(FINGERS.index(f) for f in g.order), shares=step_shares(g),
     )
 
 
@@ -112,11 +130,15 @@ def at(s: Schedule, t: jax.Array, step_rad) -> GaitPhase:
     blend = jnp.select([phase == RELAX, phase == REGRIP, (phase == MOVE) | (phase == EXPLORE) | (phase == RETURN)],
                        [relax_blend, regrip_blend, 0.0], 1.0)
     blend = jnp.where(in_gait, blend, 1.0)
+    # the steps turned before each visit, and each visit's own (the shares over the visits)
+    share = np.resize(np.asarray(s.shares, np.float32), max(s.visits, 1))
+    before = jnp.asarray(np.concatenate([[0.0], np.cumsum(share)]).astype(np.float32))
+    v = jnp.maximum(visit, 0)
     after_move = (phase == RETURN) | (phase == EXPLORE) | (phase == REGRIP)
-    done_steps = jnp.where(u >= 0, jnp.maximum(visit, 0), 0) + jnp.where(after_move & in_gait, 1, 0)
-    ramp = jnp.where((phase == MOVE) & in_gait, smooth((tau + 1) / s.move), 0.0)
+    done_steps = jnp.where(u >= 0, before[v], 0.0) + jnp.where(after_move & in_gait, jnp.asarray(share)[v], 0.0)
+    ramp = jnp.where((phase == MOVE) & in_gait, jnp.asarray(share)[v] * smooth((tau + 1) / s.move), 0.0)
     past_end = u >= s.visits * s.visit_len
-    done_steps = jnp.where(past_end, s.visits, done_steps)
+    done_steps = jnp.where(past_end, before[-1], done_steps)
     rotation = step_rad * (done_steps + ramp)
     return GaitPhase(phase=phase, visit=visit, active=active, next_active=next_active, tau=tau,
                      blend=blend, rotation_rad=rotation)

@@ -44,14 +44,14 @@ def test_gait_with_reposition_inserts_return_after_move():
     s, g = gait.schedule(spec), spec.gait
     assert s.ret == g.return_cycles and s.visit_len == (g.relax_cycles + s.ret + g.move_cycles
                                                         + spec.explore.max_cycles + g.regrip_cycles)
-    t = np.arange(s.fixed + s.settle, s.fixed + s.settle + s.visit_len)
+    t = np.arange(s.fixed + s.settle + s.visit_len, s.fixed + s.settle + 2 * s.visit_len)  # the second visit
     ph = jax.vmap(lambda x: gait.at(s, x, g.rotation_step_rad))(jnp.asarray(t))
     phase = np.asarray(ph.phase)
     runs = [int(p) for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
     assert runs == [gait.RELAX, gait.MOVE, gait.RETURN, gait.EXPLORE, gait.REGRIP]
-    # the step is complete and held while the finger returns, on the three-finger plan
+    # the visit's step is complete and held while the finger returns, on the three-finger plan
     rot = np.asarray(ph.rotation_rad)[phase == gait.RETURN]
-    np.testing.assert_allclose(rot, g.rotation_step_rad, rtol=1e-6)
+    np.testing.assert_allclose(rot, (s.shares[0] + s.shares[1]) * g.rotation_step_rad, rtol=1e-6)
     assert (np.asarray(ph.blend)[phase == gait.RETURN] == 0).all()
     assert gait.schedule(ControllerSpec(gait=GaitConfig.of_preset("paper"))).ret == 0  # the paper's: no RETURN
     assert gait.schedule(ControllerSpec()).ret == g.return_cycles  # the default gait returns
@@ -69,3 +69,25 @@ def test_the_rotation_step_is_traced_and_its_sign_mirrors_the_targets():
     np.testing.assert_array_equal(np.asarray(plus.rotation_rad), -np.asarray(minus.rotation_rad))
     np.testing.assert_allclose(np.asarray(big.rotation_rad), 3 * np.asarray(plus.rotation_rad), rtol=1e-6)
     assert at._cache_size() == 1
+
+
+@pytest.mark.parametrize("share", [0.0, 0.5, 1.0])
+def test_the_thumbs_visit_turns_its_share_and_the_fingers_turn_the_rest(share):
+    """gait.thumb_step_share: the thumb's MOVE turns that many steps, each other finger's MOVE
+    an equal part of the rest, and every gait cycle turns one step per finger, as the
+    paper's gait does (1: its equal steps); the turn changes only in MOVE."""
+    spec = ControllerSpec(gait=GaitConfig(cycles=2, thumb_step_share=share))
+    s, g = gait.schedule(spec), spec.gait
+    ph = jax.vmap(lambda t: gait.at(s, t, g.rotation_step_rad))(jnp.arange(s.total))
+    phase, active, rot = np.asarray(ph.phase), np.asarray(ph.active), np.asarray(ph.rotation_rad)
+    turned = {f: [] for f in range(4)}
+    for v in range(s.visits):
+        lo = s.fixed + s.settle + v * s.visit_len
+        turned[int(active[lo])].append(rot[lo + s.visit_len - 1] - rot[lo - 1])
+    rest = (4 - share) / 3
+    for f, turns in turned.items():
+        np.testing.assert_allclose(turns, (share if f == 0 else rest) * g.rotation_step_rad, rtol=1e-5, atol=1e-7)
+    cycle = s.fixed + s.settle + 4 * s.visit_len - 1
+    assert rot[cycle] == pytest.approx(4 * g.rotation_step_rad) and rot[-1] == pytest.approx(8 * g.rotation_step_rad)
+    assert np.all(np.diff(rot)[phase[1:] != gait.MOVE] == pytest.approx(0.0, abs=1e-7))
+    assert gait.schedule(ControllerSpec(gait=GaitConfig.of_preset("paper"))).shares == (1.0,) * 4

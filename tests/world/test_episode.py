@@ -103,13 +103,14 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
 
 
 def test_a_mirrored_task_gives_a_mirrored_result(programs):
-    """The default gait turns the object either way: two finger visits (the thumb's and the
-    fore finger's) of +5 deg and of -5 deg, the step traced (one compiled program for both),
-    the same noise draws. Both directions hold and meet the paper's bounds, and the achieved
-    turns mirror each other within presets.ROTATION_TOL_RAD (measured: 0.0068-0.0073 rad at
-    +5 deg, 0.0072-0.0079 rad at -5 deg; with the paper's hand-tuned grasp, grasp.carry_rad = 0,
-    -5 deg missed the bound at 0.0145-0.0151 rad and turned 6 mrad short: its ring finger's
-    knuckle nears its limit carrying that sign). On C MuJoCo (the CPU default)."""
+    """The default gait turns the object either way: two finger visits (the thumb's, which
+    holds it still, and the fore finger's, which turns it 4/3 of a step) of +5 deg and of
+    -5 deg steps, the step traced (one compiled program for both), the same noise draws. Both
+    directions hold and meet the paper's bounds, and the achieved turns mirror each other
+    within presets.ROTATION_TOL_RAD (measured worst orientation errors: 0.0058-0.0073 rad at
+    +5 deg, 0.0069-0.0073 rad at -5 deg; with one step a visit and the paper's hand-tuned grasp,
+    grasp.carry_rad = 0, -5 deg missed the bound at 0.0145-0.0151 rad and turned 6 mrad short:
+    its ring finger's knuckle nears its limit carrying that sign). On C MuJoCo (the CPU default)."""
     out = {}
     for sign in (1, -1):
         cfg = load_config(overrides=["sim.impl=mujoco", f"gait.max_visits={SHARED_VISITS}",
@@ -122,7 +123,8 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
         assert m["meets_bounds"].all()
     np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"],
                                atol=ROTATION_TOL_RAD)
-    np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), SHARED_VISITS * np.radians(5.0),
+    shares = gait.step_shares(load_config().gait)[:SHARED_VISITS]  # the thumb's visit holds still: 0 + 4/3 steps
+    np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), sum(shares) * np.radians(5.0),
                                atol=ROTATION_TOL_RAD)
     # the worst orientation error of each direction within a quarter of the bound of the other's
     np.testing.assert_allclose(out[-1]["orientation_error_max_rad"], out[1]["orientation_error_max_rad"],
