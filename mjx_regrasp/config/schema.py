@@ -281,7 +281,7 @@ class ExplorationConfig(Section):
 # sweeps/paper.toml use it)
 GAIT_PRESETS = {
     "regrasp": {"order": ["th", "ff", "rf", "mf"], "reposition": True, "seek_speed_m_s": 0.01,
-                "load_grip_max_n": 4.0, "thumb_step_share": 0.0},
+                "load_grip_max_n": 4.0, "thumb_step_share": 0.5},
     "paper": {"order": ["rf", "mf", "ff", "th"], "reposition": False, "seek_speed_m_s": 0.0, "load_grip_max_n": 0.0,
               "thumb_step_share": 1.0},
 }

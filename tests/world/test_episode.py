@@ -104,7 +104,7 @@ def test_an_episode_with_vision_grade_pose_noise_holds(programs):
 
 def test_a_mirrored_task_gives_a_mirrored_result(programs):
     """The default gait turns the object either way: two finger visits (the thumb's, which
-    holds it still, and the fore finger's, which turns it 4/3 of a step) of +5 deg and of
+    turns it half a step, and the fore finger's, which turns it 7/6 of a step) of +5 deg and of
     -5 deg steps, the step traced (one compiled program for both), the same noise draws. Both
     directions hold and meet the paper's bounds, and the achieved turns mirror each other
     within presets.ROTATION_TOL_RAD (measured worst orientation errors: 0.0058-0.0073 rad at
@@ -123,7 +123,7 @@ def test_a_mirrored_task_gives_a_mirrored_result(programs):
         assert m["meets_bounds"].all()
     np.testing.assert_allclose(out[-1]["rotation_achieved_rad"], -out[1]["rotation_achieved_rad"],
                                atol=ROTATION_TOL_RAD)
-    shares = gait.step_shares(load_config().gait)[:SHARED_VISITS]  # the thumb's visit holds still: 0 + 4/3 steps
+    shares = gait.step_shares(load_config().gait)[:SHARED_VISITS]  # the thumb's half a step, the fore finger's 7/6
     np.testing.assert_allclose(np.abs(out[1]["rotation_achieved_rad"]), sum(shares) * np.radians(5.0),
                                atol=ROTATION_TOL_RAD)
     # the worst orientation error of each direction within a quarter of the bound of the other's
