@@ -11,9 +11,9 @@ The re-run is of the code checked out: at the store's own commit it is the store
 import argparse
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pandas as pd
+from limit_check import at_limit, hinge_table  # tools/, beside this script
 
 from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import FINGERS
@@ -52,12 +52,7 @@ def main() -> None:
         first = int(np.argmax(err)) if err.any() else len(err) - 1
         drop = int(np.argmax(gone)) if gone.any() else len(gone) - 1
         j = max(drop - BEFORE, 0)
-        model = scene_mod.make_scene(cfg).mj_model
-        hinges = [k for k in range(model.njnt) if model.jnt_type[k] == mujoco.mjtJoint.mjJNT_HINGE]
-        lo, hi = model.jnt_range[hinges].T
-        frac = (log["qpos"][j][model.jnt_qposadr[hinges]] - lo) / (hi - lo)
-        limits = [f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, k)}:{x:.2f}" for k, x in zip(hinges, frac)
-                  if x < LIMIT_FRACTION or x > 1 - LIMIT_FRACTION]
+        limits = at_limit(hinge_table(scene_mod.build_mj_model(cfg)), log["qpos"][j], LIMIT_FRACTION)
         ratio = log["true_tangential_n"][j] / np.maximum(log["true_force_n"][j], 1e-3)
         o = cfg.object
         half_mm, step_deg = np.round(np.asarray(o.half_extents_m) * 1e3, 1), np.degrees(cfg.gait.rotation_step_rad)
