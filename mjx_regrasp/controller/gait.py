@@ -134,9 +134,10 @@ def at(s: Schedule, t: jax.Array, step_rad) -> GaitPhase:
     share = np.resize(np.asarray(s.shares, np.float32), max(s.visits, 1))
     before = jnp.asarray(np.concatenate([[0.0], np.cumsum(share)]).astype(np.float32))
     v = jnp.maximum(visit, 0)
+    own = jnp.asarray(share)[v]
     after_move = (phase == RETURN) | (phase == EXPLORE) | (phase == REGRIP)
-    done_steps = jnp.where(u >= 0, before[v], 0.0) + jnp.where(after_move & in_gait, jnp.asarray(share)[v], 0.0)
-    ramp = jnp.where((phase == MOVE) & in_gait, jnp.asarray(share)[v] * smooth((tau + 1) / s.move), 0.0)
+    done_steps = jnp.where(u >= 0, before[v], 0.0) + jnp.where(after_move & in_gait, own, 0.0)
+    ramp = jnp.where((phase == MOVE) & in_gait, own * smooth((tau + 1) / s.move), 0.0)
     past_end = u >= s.visits * s.visit_len
     done_steps = jnp.where(past_end, before[-1], done_steps)
     rotation = step_rad * (done_steps + ramp)
