@@ -1,0 +1,168 @@
+"""Where a C MuJoCo closed-loop control cycle goes, against C MuJoCo's own speed: the closed
+loop with its time by stage, the controller alone (its compiled cycle program on a fixed
+state, wall and CPU seconds a call), the loop's own physics alone (the servo targets the
+closed loop sent, stepped again by the same thread pool, cycle by cycle and episode by
+episode), and `mujoco.rollout`'s open loop (bench's mujoco_rollout: constant targets).
+
+  .venv/bin/python tools/loop_split.py --batch 64 --set gait.max_visits=1 [--out FILE.json]
+
+The physics of the closed loop is not the open loop's: its fingers move and press, and its
+steps cost more. On a 2-core CPU the controller and the physics threads share the same
+cores, so the loop cannot beat the sum of their CPU time divided by the cores.
+"""
+
+import argparse
+import json
+import os
+import resource
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_regrasp.backends import c_mujoco
+from mjx_regrasp.backends.xla import enable_compilation_cache
+from mjx_regrasp.config import load_config
+from mjx_regrasp.study import bench
+from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import Episode
+
+
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+class Recorder:
+    """The driver's cycle program, keeping each call's servo targets (block 0's)."""
+
+    def __init__(self, cycle):
+        self.cycle, self.targets = cycle, []
+
+    def __call__(self, *args):
+        out = self.cycle(*args)
+        self.targets.append(np.asarray(out[3]))
+        return out
+
+
+def closed_loop(driver, batch, params):
+    timings: dict = {}
+    t0, c0 = time.perf_counter(), cpu_s()
+    driver.run(np.arange(batch), params, [0] * batch, timings=timings)
+    return time.perf_counter() - t0, cpu_s() - c0, timings
+
+
+def controller_alone(driver, scene, params, batch, calls):
+    """(wall s, CPU s) a call of the cycle program on the reset state's views."""
+    datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
+    view = c_mujoco.MjView.stack_fields(c_mujoco.MjView.fields_of(datas))
+    p = jax.device_put(params)
+    s = driver._init(view, jnp.arange(batch), p, jnp.asarray(np.stack([scene.ctrl0] * batch)))
+    s, _, pending, z = driver._cycle(s, view, driver._placeholders(s, p), p, np.asarray(True))
+    later = np.asarray(False)
+    for _ in range(10):  # warm
+        s, _, pending, z = driver._cycle(s, view, pending, p, later)
+        np.asarray(z)
+    t0, c0 = time.perf_counter(), cpu_s()
+    for _ in range(calls):
+        s, _, pending, z = driver._cycle(s, view, pending, p, later)
+        np.asarray(z)
+    return (time.perf_counter() - t0) / calls, (cpu_s() - c0) / calls
+
+
+def physics_alone(scene, ep, targets, nthread, episode_major=False):
+    """The recorded targets (cycles, batch, 14) stepped again: (wall s, CPU s)."""
+    m, act, weld, sub = scene.mj_model, scene.index.actuators, scene.index.hold_weld, scene.cfg.sim.substeps
+    n_cycles, batch = targets.shape[:2]
+    datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
+
+    def steps(i, t):
+        d = datas[i]
+        d.ctrl[act] = targets[t, i]
+        d.eq_active[weld] = int(t < ep.schedule.fixed)
+        mujoco.mj_step(m, d, nstep=sub)
+
+    shares = np.array_split(np.arange(batch), nthread)
+    t0, c0 = time.perf_counter(), cpu_s()
+    with ThreadPoolExecutor(nthread) as pool:
+        if episode_major:  # each episode all its cycles at once: no barrier a cycle, its state warm in cache
+            list(pool.map(lambda ids: [steps(i, t) for i in ids for t in range(n_cycles)], shares))
+        else:  # as the loop does: every episode one cycle, then the next cycle
+            for t in range(n_cycles):
+                list(pool.map(lambda ids, t=t: [steps(i, t) for i in ids], shares))
+    return time.perf_counter() - t0, cpu_s() - c0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=c_mujoco.CONTROLLER_BLOCK)
+    ap.add_argument("--set", action="append", default=[], dest="overrides")
+    ap.add_argument("--repeats", type=int, default=2, help="each stage's best of this many runs")
+    ap.add_argument("--out", help="write the figures as JSON here")
+    args = ap.parse_args()
+    enable_compilation_cache()
+    cfg = load_config(overrides=["sim.impl=mujoco", *args.overrides])
+    scene = scene_mod.make_scene(cfg)
+    ep = Episode(scene, cfg)
+    n = args.batch
+    if n > c_mujoco.CONTROLLER_BLOCK:
+        raise SystemExit(f"--batch: at most one controller block ({c_mujoco.CONTROLLER_BLOCK}), got {n}")
+    nthread = os.cpu_count() or 1
+    driver = c_mujoco.BatchDriver(ep, [scene], nthread=nthread)
+    params = params_mod.broadcast(params_mod.from_config(cfg), n)
+    steps = n * ep.n_cycles * cfg.sim.substeps
+    driver._cycle = rec = Recorder(driver._cycle)
+    closed_loop(driver, n, params)  # compiles, and records the targets
+    driver._cycle = rec.cycle
+    targets = np.stack(rec.targets[:ep.n_cycles])[:, :n]
+    loop = min((closed_loop(driver, n, params) for _ in range(args.repeats)), key=lambda r: r[0])
+    ctrl = min((controller_alone(driver, scene, params, n, 200) for _ in range(args.repeats)), key=lambda r: r[0])
+    phys = min((physics_alone(scene, ep, targets, nthread) for _ in range(args.repeats)), key=lambda r: r[0])
+    phys1 = min((physics_alone(scene, ep, targets, 1) for _ in range(args.repeats)), key=lambda r: r[0])
+    warm = min((physics_alone(scene, ep, targets, nthread, episode_major=True) for _ in range(args.repeats)),
+               key=lambda r: r[0])
+    roll = bench.bench_mujoco_rollout(cfg, n, args.repeats)
+    cycles = ep.n_cycles
+    wall, cpu, stages = loop
+    doc = {
+        "batch": n, "cycles": cycles, "substeps": cfg.sim.substeps, "threads": nthread, "cores": os.cpu_count(),
+        "closed_loop_steps_per_s": steps / wall, "closed_loop_cpu_s_per_cycle": cpu / cycles,
+        "closed_loop_ms_per_cycle": 1e3 * wall / cycles,
+        "stages_ms_per_cycle": {k: 1e3 * v / cycles for k, v in stages.items()},
+        "controller_alone_ms_per_call": 1e3 * ctrl[0], "controller_alone_cpu_ms_per_call": 1e3 * ctrl[1],
+        "physics_alone_steps_per_s": steps / phys[0], "physics_alone_cpu_s": phys[1],
+        "physics_alone_one_thread_steps_per_s": steps / phys1[0],
+        "physics_alone_episode_major_steps_per_s": steps / warm[0],
+        "mujoco_rollout_steps_per_s": roll["steps_per_s"],
+        "commit": bench.git_commit(), "overrides": args.overrides,
+    }
+    r = doc["mujoco_rollout_steps_per_s"]
+    print(f"batch {n}, {cycles} cycles of {cfg.sim.substeps} substeps, {nthread} physics threads on "
+          f"{os.cpu_count()} cores (physics steps/s; % of mujoco.rollout's open loop)")
+    loop_sps = doc["closed_loop_steps_per_s"]
+    print(f"  closed loop                 {loop_sps:10,.0f}  {loop_sps / r:6.1%}   "
+          f"{doc['closed_loop_ms_per_cycle']:.2f} ms a cycle, {1e3 * cpu / cycles:.2f} ms of CPU: "
+          + ", ".join(f"{k} {v:.2f}" for k, v in doc["stages_ms_per_cycle"].items()))
+    print(f"  controller alone            {doc['controller_alone_ms_per_call']:.2f} ms a call, "
+          f"{doc['controller_alone_cpu_ms_per_call']:.2f} ms of CPU")
+    for name, key in (("its physics alone", "physics_alone_steps_per_s"),
+                      ("  on one thread", "physics_alone_one_thread_steps_per_s"),
+                      ("  episode by episode", "physics_alone_episode_major_steps_per_s"),
+                      ("mujoco.rollout open loop", "mujoco_rollout_steps_per_s")):
+        print(f"  {name:27s} {doc[key]:10,.0f}  {doc[key] / r:6.1%}")
+    # on these cores the loop cannot run faster than the CPU its physics and its controller need
+    bound_s = (phys[1] / cycles + ctrl[1]) / (os.cpu_count() or 1)
+    doc["cpu_bound_steps_per_s"] = n * cfg.sim.substeps / bound_s
+    print(f"  CPU bound (physics alone + controller alone CPU, over {os.cpu_count()} cores) "
+          f"{doc['cpu_bound_steps_per_s']:,.0f}  {doc['cpu_bound_steps_per_s'] / r:6.1%}")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(doc, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
