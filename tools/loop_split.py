@@ -20,13 +20,13 @@ from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
 from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import load_config
 from mjx_regrasp.study import bench
+from mjx_regrasp.study.store import git_commit
 from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Episode
@@ -80,11 +80,8 @@ def physics_alone(scene, ep, targets, nthread, episode_major=False):
     n_cycles, batch = targets.shape[:2]
     datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
 
-    def steps(i, t):
-        d = datas[i]
-        d.ctrl[act] = targets[t, i]
-        d.eq_active[weld] = int(t < ep.schedule.fixed)
-        mujoco.mj_step(m, d, nstep=sub)
+    def steps(i, t):  # as the driver steps them
+        c_mujoco.step_episode(m, datas[i], targets[t, i], act, weld, int(t < ep.schedule.fixed), sub)
 
     shares = np.array_split(np.arange(batch), nthread)
     t0, c0 = time.perf_counter(), cpu_s()
@@ -104,13 +101,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="each stage's best of this many runs")
     ap.add_argument("--out", help="write the figures as JSON here")
     args = ap.parse_args()
+    if not 0 < args.batch <= c_mujoco.CONTROLLER_BLOCK:
+        ap.error(f"--batch: 1 to one controller block ({c_mujoco.CONTROLLER_BLOCK}) episodes, got {args.batch}")
     enable_compilation_cache()
     cfg = load_config(overrides=["sim.impl=mujoco", *args.overrides])
     scene = scene_mod.make_scene(cfg)
     ep = Episode(scene, cfg)
     n = args.batch
-    if n > c_mujoco.CONTROLLER_BLOCK:
-        raise SystemExit(f"--batch: at most one controller block ({c_mujoco.CONTROLLER_BLOCK}), got {n}")
     nthread = os.cpu_count() or 1
     driver = c_mujoco.BatchDriver(ep, [scene], nthread=nthread)
     params = params_mod.broadcast(params_mod.from_config(cfg), n)
@@ -129,7 +126,7 @@ def main() -> None:
     cycles = ep.n_cycles
     wall, cpu, stages = loop
     doc = {
-        "batch": n, "cycles": cycles, "substeps": cfg.sim.substeps, "threads": nthread, "cores": os.cpu_count(),
+        "batch": n, "cycles": cycles, "substeps": cfg.sim.substeps, "threads": nthread,
         "closed_loop_steps_per_s": steps / wall, "closed_loop_cpu_s_per_cycle": cpu / cycles,
         "closed_loop_ms_per_cycle": 1e3 * wall / cycles,
         "stages_ms_per_cycle": {k: 1e3 * v / cycles for k, v in stages.items()},
@@ -138,11 +135,13 @@ def main() -> None:
         "physics_alone_one_thread_steps_per_s": steps / phys1[0],
         "physics_alone_episode_major_steps_per_s": steps / warm[0],
         "mujoco_rollout_steps_per_s": roll["steps_per_s"],
-        "commit": bench.git_commit(), "overrides": args.overrides,
+        # on these cores the loop cannot run faster than the CPU its physics and its controller need
+        "cpu_bound_steps_per_s": n * cfg.sim.substeps / ((phys[1] / cycles + ctrl[1]) / nthread),
+        "commit": git_commit(), "overrides": args.overrides,
     }
     r = doc["mujoco_rollout_steps_per_s"]
-    print(f"batch {n}, {cycles} cycles of {cfg.sim.substeps} substeps, {nthread} physics threads on "
-          f"{os.cpu_count()} cores (physics steps/s; % of mujoco.rollout's open loop)")
+    print(f"batch {n}, {cycles} cycles of {cfg.sim.substeps} substeps, {nthread} physics threads, one a core "
+          f"(physics steps/s; % of mujoco.rollout's open loop)")
     loop_sps = doc["closed_loop_steps_per_s"]
     print(f"  closed loop                 {loop_sps:10,.0f}  {loop_sps / r:6.1%}   "
           f"{doc['closed_loop_ms_per_cycle']:.2f} ms a cycle, {1e3 * cpu / cycles:.2f} ms of CPU: "
@@ -154,10 +153,7 @@ def main() -> None:
                       ("  episode by episode", "physics_alone_episode_major_steps_per_s"),
                       ("mujoco.rollout open loop", "mujoco_rollout_steps_per_s")):
         print(f"  {name:27s} {doc[key]:10,.0f}  {doc[key] / r:6.1%}")
-    # on these cores the loop cannot run faster than the CPU its physics and its controller need
-    bound_s = (phys[1] / cycles + ctrl[1]) / (os.cpu_count() or 1)
-    doc["cpu_bound_steps_per_s"] = n * cfg.sim.substeps / bound_s
-    print(f"  CPU bound (physics alone + controller alone CPU, over {os.cpu_count()} cores) "
+    print(f"  CPU bound (physics alone + controller alone CPU, over {nthread} cores) "
           f"{doc['cpu_bound_steps_per_s']:,.0f}  {doc['cpu_bound_steps_per_s'] / r:6.1%}")
     if args.out:
         with open(args.out, "w") as f:

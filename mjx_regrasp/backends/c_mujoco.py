@@ -168,10 +168,7 @@ class BatchDriver:
 
                     def physics(ids, targets=targets, first=b * self.block, fixed=fixed):
                         for i in ids:
-                            d, m = datas[i], models[i]
-                            d.ctrl[act] = targets[i - first]
-                            d.eq_active[weld] = fixed
-                            mujoco.mj_step(m, d, nstep=substeps)
+                            step_episode(models[i], datas[i], targets[i - first], act, weld, fixed, substeps)
 
                     list(pool.map(physics, shares[b]))
                     clock("physics")
@@ -209,6 +206,16 @@ class _Clock:
             now = time.perf_counter()
             self.timings[stage] = self.timings.get(stage, 0.0) + now - self.t
             self.t = now
+
+
+def step_episode(m: mujoco.MjModel, d: mujoco.MjData, targets: np.ndarray, act, weld: int, fixed: int,
+                 substeps: int) -> None:
+    """One episode's physics for one control cycle: its servo targets on the actuators `act`,
+    the fixture's weld on (`fixed` 1) or off, then the substeps (mj_step releases the GIL, so
+    the driver's threads step episodes side by side)."""
+    d.ctrl[act] = targets
+    d.eq_active[weld] = fixed
+    mujoco.mj_step(m, d, nstep=substeps)
 
 
 def block_rows(n: int, block: int) -> list[np.ndarray]:
