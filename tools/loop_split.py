@@ -19,7 +19,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from mjx_regrasp.backends import c_mujoco
@@ -45,7 +44,7 @@ class Recorder:
 
     def __call__(self, *args):
         out = self.cycle(*args)
-        self.targets.append(np.asarray(out[3]))
+        self.targets.append(np.asarray(out[-1]))
         return out
 
 
@@ -61,15 +60,14 @@ def controller_alone(driver, scene, params, batch, calls):
     datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
     view = c_mujoco.MjView.stack_fields(c_mujoco.MjView.fields_of(datas))
     p = jax.device_put(params)
-    s = driver._init(view, jnp.arange(batch), p, jnp.asarray(np.stack([scene.ctrl0] * batch)))
-    s, _, pending, z = driver._cycle(s, view, driver._placeholders(s, p), p, np.asarray(True))
+    carry, z = driver._start(view, np.arange(batch), p, np.stack([scene.ctrl0] * batch))
     later = np.asarray(False)
     for _ in range(10):  # warm
-        s, _, pending, z = driver._cycle(s, view, pending, p, later)
+        carry, _, z = driver._cycle(carry, view, p, later)
         np.asarray(z)
     t0, c0 = time.perf_counter(), cpu_s()
     for _ in range(calls):
-        s, _, pending, z = driver._cycle(s, view, pending, p, later)
+        carry, _, z = driver._cycle(carry, view, p, later)
         np.asarray(z)
     return (time.perf_counter() - t0) / calls, (cpu_s() - c0) / calls
 

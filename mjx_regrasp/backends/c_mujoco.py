@@ -11,17 +11,20 @@ controller sees the same Observations as under MJX: sensors read an `MjView` of 
 The loop program fuses one cycle's finish (scoring the state the last targets led to) with
 the next cycle's control: one dispatch per cycle, the controller compiled once. Its first
 call has no state to score yet: it gets a zero Decision (`_placeholders`) and keeps the
-initial state (`first`).
+initial state (`first`). What the loop carries from one call to the next (the episode state
+and the pending Decision, about 200 arrays) crosses the program's boundary packed into one
+array per dtype (`Layout`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -84,6 +87,41 @@ def _cycle(ep: Episode, s: EpisodeState, view: MjView, pending, params: Params, 
     return _strong(s), row, _strong(dec), z
 
 
+class Layout(NamedTuple):
+    """Where each leaf of a pytree of batched arrays (leading episode axis) sits in one
+    (episodes, n) array per dtype. Each array in or out of a jitted call costs about 3 us of
+    dispatch: the loop's carry as ~200 arrays cost 0.7 ms a cycle (64 episodes, 2-core CPU),
+    packed as four 0.05 ms."""
+
+    treedef: Any
+    slots: tuple[tuple[str, int, int, tuple[int, ...]], ...]  # (dtype, start, stop, one episode's shape)
+
+    @classmethod
+    def of(cls, tree) -> Layout:
+        leaves, treedef = jax.tree.flatten(tree)
+        ends: dict[str, int] = {}
+        slots = []
+        for x in leaves:
+            dtype, n = np.dtype(x.dtype).name, math.prod(x.shape[1:])
+            start = ends.get(dtype, 0)
+            slots.append((dtype, start, start + n, tuple(x.shape[1:])))
+            ends[dtype] = start + n
+        return cls(treedef, tuple(slots))
+
+    def pack(self, tree, xp=jnp) -> dict[str, jax.Array]:
+        """The tree's leaves, each flattened per episode, side by side in their dtype's array
+        (`xp`: jnp inside a program, np on the host)."""
+        groups: dict[str, list] = {}
+        for x, (dtype, *_) in zip(jax.tree.leaves(tree), self.slots, strict=True):
+            groups.setdefault(dtype, []).append(xp.reshape(x, (x.shape[0], -1)))
+        return {dtype: xp.concatenate(xs, axis=1) for dtype, xs in groups.items()}
+
+    def unpack(self, flat: dict[str, jax.Array]):
+        n = next(iter(flat.values())).shape[0]
+        return jax.tree.unflatten(self.treedef, [flat[dtype][:, a:b].reshape(n, *shape)
+                                                 for dtype, a, b, shape in self.slots])
+
+
 # episodes per controller call: the one program shape, whatever the batch (an episode's values
 # depend on neither its batch-mates nor the batch size). 64, the CPU sweeps' chunk: XLA's CPU
 # runtime costs about 2 ms a call whatever its size, so smaller blocks cost a sweep dearly
@@ -104,8 +142,18 @@ class BatchDriver:
         self.block = block
         opts = compiler_options(ep.cfg.sim)
         self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
-        self._cycle = jax.jit(jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
-                                       in_axes=(0, 0, 0, 0, None)), compiler_options=opts)
+        cycle = jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
+                         in_axes=(0, 0, 0, 0, None))
+
+        def packed(carry, v, p, first):
+            # the barriers keep the packing out of the cycle's fusions: its values stay bit for
+            # bit those of the unpacked program
+            s, pending = jax.lax.optimization_barrier(self._layout.unpack(carry))
+            s, row, pending, z = jax.lax.optimization_barrier(cycle(s, v, pending, p, first))
+            return self._layout.pack((s, pending)), row, z
+
+        self._cycle = jax.jit(packed, compiler_options=opts)
+        self._layout: Layout | None = None  # of the carry (EpisodeState, pending Decision); one per Episode
         self._decision = None  # one episode's Decision shapes
         self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
 
@@ -118,8 +166,21 @@ class BatchDriver:
             if self._decision is None:
                 one = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape[1:], x.dtype), (s, params))
                 self._decision = jax.eval_shape(self.ep.control, *one)[0]
-            self._no_pending[n] = jax.tree.map(lambda x: jnp.zeros((n, *x.shape), x.dtype), self._decision)
+            self._no_pending[n] = jax.tree.map(lambda x: np.zeros((n, *x.shape), x.dtype), self._decision)
         return self._no_pending[n]
+
+    def _start(self, view: MjView, episodes: np.ndarray, params: Params, ctrl0: np.ndarray):
+        """A block's packed carry after its first cycle, and its first targets."""
+        s = jax.tree.map(np.asarray, self._init(view, jnp.asarray(episodes), params, jnp.asarray(ctrl0)))
+        carry = (s, self._placeholders(s, params))
+        if self._layout is None:
+            self._layout = Layout.of(carry)
+        carry, _, z = self._cycle(self._layout.pack(carry, np), view, params, np.asarray(True))
+        return carry, z
+
+    def final_state(self, carry) -> EpisodeState:
+        """The episode state of a block's packed carry, on the host."""
+        return self._layout.unpack(jax.tree.map(np.asarray, carry))[0]
 
     def run(self, episodes, params: Params, rows: Sequence[int], with_log: bool = False,
             models: Sequence[mujoco.MjModel] | None = None, timings: dict | None = None):
@@ -146,12 +207,10 @@ class BatchDriver:
         block_params = [jax.device_put(jax.tree.map(lambda a, idx=idx: a[idx], params)) for idx in blocks]
         block_fields = [MjView.fields_of([datas[i] for i in idx]) for idx in blocks]
 
-        states, pendings, zs = [], [], []
+        carries, zs = [], []
         for idx, p, fields in zip(blocks, block_params, block_fields):
-            v = MjView.stack_fields(fields)
-            s = self._init(v, jnp.asarray(episodes[idx]), p, jnp.asarray(ctrl0[idx]))
-            s, _, pending, z = self._cycle(s, v, self._placeholders(s, p), p, np.asarray(True))
-            states.append(s), pendings.append(pending), zs.append(z)
+            carry, z = self._start(MjView.stack_fields(fields), episodes[idx], p, ctrl0[idx])
+            carries.append(carry), zs.append(z)
         later = np.asarray(False)
         act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
         log: list[list] = [[] for _ in blocks]
@@ -174,13 +233,13 @@ class BatchDriver:
                     clock("physics")
                     v = MjView.stack_fields(block_fields[b])
                     clock("views")
-                    states[b], row, pendings[b], zs[b] = self._cycle(states[b], v, pendings[b], p, later)
+                    carries[b], row, zs[b] = self._cycle(carries[b], v, p, later)
                     clock("dispatch")
                     if with_log and t % ep.log_every == ep.log_every - 1:
                         log[b].append(row)
         jax.block_until_ready(zs)
         clock("targets")
-        s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *states)
+        s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *map(self.final_state, carries))
         if not with_log or not log[0]:
             return s, None
         # on the host: one XLA stack of thousands of rows (a long run logged finely) took
