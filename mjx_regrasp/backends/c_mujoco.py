@@ -63,8 +63,9 @@ class MjView(NamedTuple):
     def stack_fields(cls, fields: tuple[list[np.ndarray], ...]) -> MjView:
         """numpy arrays of `fields_of`'s views: the jitted controller takes them in at its
         boundary (a jnp.asarray per field cost a dispatch each, a third of a control cycle's
-        time at batch 1)."""
-        return cls(*(np.stack(views) for views in fields))
+        time at batch 1). One concatenate a field: np.stack's Python loop over the views took
+        three times as long (0.30 against 0.10 ms for 64 episodes)."""
+        return cls(*(np.concatenate(views).reshape(len(views), *views[0].shape) for views in fields))
 
 
 def _strong(tree):
