@@ -72,14 +72,15 @@ def controller_alone(driver, scene, params, batch, calls):
     return (time.perf_counter() - t0) / calls, (cpu_s() - c0) / calls
 
 
-def physics_alone(scene, ep, targets, nthread, episode_major=False):
-    """The recorded targets (cycles, batch, 14) stepped again: (wall s, CPU s)."""
+def physics_alone(scene, fixed_cycles, targets, nthread, episode_major=False):
+    """The targets (cycles, batch, 14) stepped on one MjData an episode, welded for the first
+    `fixed_cycles`: (wall s, CPU s, the MjData)."""
     m, act, weld, sub = scene.mj_model, scene.index.actuators, scene.index.hold_weld, scene.cfg.sim.substeps
     n_cycles, batch = targets.shape[:2]
     datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
 
     def steps(i, t):  # as the driver steps them
-        c_mujoco.step_episode(m, datas[i], targets[t, i], act, weld, int(t < ep.schedule.fixed), sub)
+        c_mujoco.step_episode(m, datas[i], targets[t, i], act, weld, int(t < fixed_cycles), sub)
 
     shares = np.array_split(np.arange(batch), nthread)
     t0, c0 = time.perf_counter(), cpu_s()
@@ -89,7 +90,7 @@ def physics_alone(scene, ep, targets, nthread, episode_major=False):
         else:  # as the loop does: every episode one cycle, then the next cycle
             for t in range(n_cycles):
                 list(pool.map(lambda ids, t=t: [steps(i, t) for i in ids], shares))
-    return time.perf_counter() - t0, cpu_s() - c0
+    return time.perf_counter() - t0, cpu_s() - c0, datas
 
 
 def main() -> None:
@@ -116,9 +117,10 @@ def main() -> None:
     targets = np.stack(rec.targets[:ep.n_cycles])[:, :n]
     loop = min((closed_loop(driver, n, params) for _ in range(args.repeats)), key=lambda r: r[0])
     ctrl = min((controller_alone(driver, scene, params, n, 200) for _ in range(args.repeats)), key=lambda r: r[0])
-    phys = min((physics_alone(scene, ep, targets, nthread) for _ in range(args.repeats)), key=lambda r: r[0])
-    phys1 = min((physics_alone(scene, ep, targets, 1) for _ in range(args.repeats)), key=lambda r: r[0])
-    warm = min((physics_alone(scene, ep, targets, nthread, episode_major=True) for _ in range(args.repeats)),
+    fixed = ep.schedule.fixed
+    phys = min((physics_alone(scene, fixed, targets, nthread) for _ in range(args.repeats)), key=lambda r: r[0])
+    phys1 = min((physics_alone(scene, fixed, targets, 1) for _ in range(args.repeats)), key=lambda r: r[0])
+    warm = min((physics_alone(scene, fixed, targets, nthread, episode_major=True) for _ in range(args.repeats)),
                key=lambda r: r[0])
     roll = bench.bench_mujoco_rollout(cfg, n, args.repeats)
     cycles = ep.n_cycles

@@ -15,6 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
+from loop_split import physics_alone  # tools/, beside this script
 
 from mjx_regrasp.backends.c_mujoco import MjView, step_episode
 from mjx_regrasp.config import load_config
@@ -25,18 +26,9 @@ FIXED_CYCLES = 10  # welded first, as an episode starts
 
 
 def per_episode(sc, targets, nthread):
-    """The driver's way: one MjData an episode. (wall s, final qpos)"""
-    m, n = sc.mj_model, targets.shape[1]
-    datas = [scene_mod.mj_reset(sc) for _ in range(n)]
-    shares = np.array_split(np.arange(n), nthread)
-    t0 = time.perf_counter()
-    with ThreadPoolExecutor(nthread) as pool:
-        for t, z in enumerate(targets):
-            def physics(ids, z=z, fixed=int(t < FIXED_CYCLES)):
-                for i in ids:
-                    step_episode(m, datas[i], z[i], sc.index.actuators, sc.index.hold_weld, fixed, sc.cfg.sim.substeps)
-            list(pool.map(physics, shares))
-    return time.perf_counter() - t0, np.stack([d.qpos for d in datas])
+    """The driver's way, one MjData an episode (loop_split's physics stage): (wall s, final qpos)."""
+    wall, _, datas = physics_alone(sc, FIXED_CYCLES, targets, nthread)
+    return wall, np.stack([d.qpos for d in datas])
 
 
 def per_thread(sc, targets, nthread):
