@@ -8,6 +8,7 @@
 # A measurement is NAME:IMPL[:BATCH] (no argument: the default list below):
 #   split:IMPL:BATCH    closed loop, physics ceiling, controller alone and logged program
 #   ceiling:IMPL:BATCH  closed loop against its ceiling
+#   replay:IMPL:BATCH   closed loop, its own physics replayed (no controller), the ceiling
 #   paper:IMPL          sweeps/paper.toml (1024 episodes)
 #   shapes:IMPL:N       sweeps/shapes.toml over one gait cycle, N episodes a point
 # Each has its own time limit (LIMIT_S, default 150 s), so one slow step cannot eat the rest.
@@ -45,12 +46,14 @@ for m in ${*:-$DEFAULT}; do
              --impl "$impl" --batch "$arg" $V1 --out "$WORK/split_${impl}_${arg}" ;;
     ceiling) run "ceiling_${impl}_${arg}" python3 benchmarks/bench.py --mode closed_loop ceiling --impl "$impl" \
                --batch "$arg" $V1 --out "$WORK/ceiling_${impl}_${arg}" ;;
+    replay) run "replay_${impl}_${arg}" python3 benchmarks/bench.py --mode closed_loop replay ceiling --impl "$impl" \
+              --batch "$arg" $V1 --out "$WORK/replay_${impl}_${arg}" ;;
     paper) run "paper_${impl}" python3 -m mjx_regrasp.study.cli sweep sweeps/paper.toml --out "$WORK/paper_${impl}" \
              --no-progress --set "sim.impl=$impl" ;;
     shapes) sed -e 's/^values = \[1, 3\]$/values = [1]/' sweeps/shapes.toml > "$WORK/shapes_one_cycle.toml"
             run "shapes_${impl}_${arg}" python3 -m mjx_regrasp.study.cli sweep "$WORK/shapes_one_cycle.toml" \
               --out "$WORK/shapes_${impl}" --no-progress --set "sim.impl=$impl" --set "episodes_per_point=$arg" ;;
-    *) echo "unknown measurement $m (split, ceiling, paper, shapes)" >&2; exit 2 ;;
+    *) echo "unknown measurement $m (split, ceiling, replay, paper, shapes)" >&2; exit 2 ;;
   esac
 done
 echo done | tee -a "$WORK/plan.log"

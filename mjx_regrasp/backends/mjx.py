@@ -30,16 +30,25 @@ def run_episode(ep: Episode, d0, episode, params: Params, model=None, ctrl0=None
     `model` (one episode's slice of a batched model) replaces the scene's for the physics;
     `ctrl0` is then that model's initial servo targets."""
 
-    def cycle(s: EpisodeState, _):
-        dec, z = ep.control(s, params)
-        d = scene_mod.set_object_fixed(ep.scene, s.data, s.t < ep.schedule.fixed)
-        return ep.finish(s, scene_mod.step(ep.scene, d, z, model), dec)
+    cycle = closed_loop_cycle(ep, params, model)
 
     def block(s, _):
         s, rows = jax.lax.scan(cycle, s, None, length=ep.log_every)
         return s, jax.tree.map(lambda x: x[-1], rows)
 
     return jax.lax.scan(block, ep.init(d0, episode, params, ctrl0), None, length=ep.n_logs)
+
+
+def closed_loop_cycle(ep: Episode, params: Params, model=None):
+    """One control cycle as a lax.scan body, (state, None) -> (state, log row): the episode's
+    control, the weld switch of the fixed phase, the substeps on MJX, its finish."""
+
+    def cycle(s: EpisodeState, _):
+        dec, z = ep.control(s, params)
+        d = scene_mod.set_object_fixed(ep.scene, s.data, s.t < ep.schedule.fixed)
+        return ep.finish(s, scene_mod.step(ep.scene, d, z, model), dec)
+
+    return cycle
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -8,12 +8,16 @@ Modes (a "step" is one physics step of one episode: control cycles x substeps):
   ceiling          the same scene, substeps, actuation and contacts with constant servo
                    targets, the weld released after the fixed phase: no controller,
                    sensors or logs (what the closed loop cannot beat)
+  replay           the closed loop's own physics: the servo targets it sent each cycle,
+                   stepped again with no controller (its fingers move and press: the steps
+                   cost more than the ceiling's held ones)
   mujoco_rollout   C MuJoCo, `mujoco.rollout` on all host cores, the same open loop
   sequential       C MuJoCo driven by the jitted controller one cycle at a time
                    (mujoco_driver, one episode)
 
-Per cycle, `closed_loop` - `ceiling` is what the controller, sensors and scoring cost,
-and `logged` - `closed_loop` what bringing the log back costs. Timings exclude compilation
+Per cycle, `closed_loop` - `replay` is what the controller, sensors and scoring cost,
+`replay` - `ceiling` what the moving fingers cost the physics, and `logged` - `closed_loop`
+what bringing the log back costs. Timings exclude compilation
 (each program runs once to compile, `compile_s`, then `repeats` times, the best kept).
 """
 
@@ -34,15 +38,15 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from mjx_regrasp.backends import c_mujoco, runtime
+from mjx_regrasp.backends import c_mujoco, mjx, runtime
 from mjx_regrasp.config import Config, ConfigError, config_from_dict, to_dict
 from mjx_regrasp.study.store import git_commit, library_versions, write_json
 from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Episode
 
-MODES = ("closed_loop", "logged", "controller", "ceiling", "mujoco_rollout", "sequential")
-MJX_MODES = ("closed_loop", "logged", "controller", "ceiling")
+MODES = ("closed_loop", "logged", "controller", "ceiling", "replay", "mujoco_rollout", "sequential")
+MJX_MODES = ("closed_loop", "logged", "controller", "ceiling", "replay")
 
 
 def peak_memory_bytes() -> int:
@@ -72,6 +76,32 @@ def ceiling_fn(sc: scene_mod.Scene, n_cycles: int, fixed_cycles: int):
     fn = scene_mod.open_loop_program(sc)
     zs, fixed = scene_mod.held_targets(sc, n_cycles, fixed_cycles)
     return lambda d: fn(d, zs, fixed).qpos
+
+
+def loop_targets_fn(ep: Episode):
+    """jit(vmap) of the closed loop (the sweeps' cycle): the servo targets it sent every cycle
+    (n_cycles, 14) an episode, what `replay` steps again, and its final qpos."""
+    act = ep.scene.index.actuators
+
+    def one(d, e, p):
+        cycle = mjx.closed_loop_cycle(ep, p)
+
+        def sent(s, _):
+            s = cycle(s, None)[0]
+            return s, s.data.ctrl[act]
+
+        s, targets = jax.lax.scan(sent, ep.init(d, e, p), None, length=ep.n_cycles)
+        return targets, s.data.qpos
+
+    return jax.jit(jax.vmap(one))
+
+
+def replay_fn(sc: scene_mod.Scene, targets: jax.Array, fixed_cycles: int):
+    """The closed loop's physics again: each episode's own servo targets (batch, cycles, 14),
+    the weld released after fixed_cycles, no controller: the final qpos."""
+    fn = scene_mod.open_loop_program(sc, own_targets=True)
+    fixed = jnp.arange(targets.shape[1]) < fixed_cycles
+    return lambda d: fn(d, targets, fixed).qpos
 
 
 def controller_fn(ep: Episode, n_cycles: int):
@@ -117,6 +147,10 @@ def bench_mjx(cfg: Config, mode: str, batch: int, repeats: int = 1) -> dict:
     d0 = scene_mod.reset(sc, batch)
     if mode == "ceiling":
         fn = ceiling_fn(sc, ep.n_cycles, ep.schedule.fixed)
+        first, run = _timed(lambda: fn(d0), repeats)
+    elif mode == "replay":
+        targets = jax.block_until_ready(loop_targets_fn(ep)(d0, jnp.asarray(idx), params_mod.broadcast(p, batch))[0])
+        fn = replay_fn(sc, targets, ep.schedule.fixed)
         first, run = _timed(lambda: fn(d0), repeats)
     elif mode == "controller":
         fn = controller_fn(ep, ep.n_cycles)
@@ -177,8 +211,9 @@ def bench_sequential(cfg: Config, repeats: int = 1) -> dict:
 
 def cannot_run(mode: str, impl: str) -> str | None:
     """Why `impl` cannot run `mode` here (None: it can)."""
-    if impl == "mujoco" and mode in ("ceiling", "controller"):
-        return "needs an MJX impl (jax or warp); C MuJoCo's open loop is mode mujoco_rollout"
+    if impl == "mujoco" and mode in ("ceiling", "controller", "replay"):
+        return ("needs an MJX impl (jax or warp); C MuJoCo's open loop is mode mujoco_rollout, its loop's own "
+                "physics tools/loop_split.py")
     if impl == "warp" and importlib.util.find_spec("warp") is None:
         return "warp-lang is not installed"
     return None
@@ -256,6 +291,11 @@ def table(rows: list[dict]) -> str:
         if split:
             total = sum(split.values())
             shares[-1] += "; loop time by stage: " + ", ".join(f"{k} {v / total:.0%}" for k, v in split.items())
+        replay = by.get(("replay", impl, b))
+        if replay:
+            own = replay["steps_per_s"]
+            shares[-1] += (f"; its own physics replayed {own / ceil['steps_per_s']:.1%} of the ceiling, " if ceil
+                           else "; ") + f"the closed loop {r['steps_per_s'] / own:.1%} of it"
         logged = by.get(("logged", impl, b))
         if logged:
             shares[-1] += f"; with the log {logged['steps_per_s'] / r['steps_per_s']:.1%} of the closed loop"

@@ -388,11 +388,12 @@ def held_targets(scene: Scene, cycles: int, fixed_cycles: int) -> tuple[jax.Arra
     return jnp.tile(jnp.asarray(scene.ctrl0), (cycles, 1)), jnp.arange(cycles) < fixed_cycles
 
 
-def open_loop_program(scene: Scene):
+def open_loop_program(scene: Scene, own_targets: bool = False):
     """jit(vmap) of `open_loop` over a batch of states, the targets and switches shared:
     bench's physics ceiling and the tests' comparisons with C MuJoCo run this one program
-    (one compile for both, through the persistent cache)."""
-    return jax.jit(jax.vmap(functools.partial(open_loop, scene), in_axes=(0, None, None)))
+    (one compile for both, through the persistent cache). `own_targets`: each episode its own
+    targets (batch, cycles, 14) (bench's replay of a closed loop's)."""
+    return jax.jit(jax.vmap(functools.partial(open_loop, scene), in_axes=(0, 0 if own_targets else None, None)))
 
 
 def object_pose_palm(scene: Scene, d: mjx.Data) -> tuple[jax.Array, jax.Array]:

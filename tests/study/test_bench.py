@@ -3,6 +3,8 @@ rows (speed itself is measured by the benchmark, never asserted in a test)."""
 
 import json
 
+import jax.numpy as jnp
+import numpy as np
 import pytest
 from presets import TINY
 
@@ -10,6 +12,9 @@ from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import ConfigError, load_config
 from mjx_regrasp.study import bench
 from mjx_regrasp.study.cli import main
+from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import scene as scene_mod
+from mjx_regrasp.world.episode import Episode
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
@@ -46,6 +51,22 @@ def test_every_mode_writes_a_row_with_the_promised_fields(rows):
     split = rows[1]["split_s"]  # C MuJoCo's closed loop: its loop time by stage of the cycle
     assert tuple(split) == c_mujoco.STAGES and min(split.values()) >= 0 and sum(split.values()) > 0
     assert "of mujoco.rollout's open loop" in bench.table(rows) and "loop time by stage: targets" in bench.table(rows)
+
+
+def test_replay_steps_the_closed_loops_own_physics():
+    """`replay` is the closed loop's physics without its controller: the servo targets the loop
+    sent, stepped again from the same start, end where the loop ended (a different program,
+    so to float tolerance), and away from the ceiling's held targets."""
+    cfg = load_config(overrides=TINY)
+    sc = scene_mod.make_scene(cfg)
+    ep = Episode(sc, cfg)
+    d0 = scene_mod.reset(sc, 2)
+    targets, qpos = bench.loop_targets_fn(ep)(d0, jnp.arange(2), params_mod.broadcast(params_mod.from_config(cfg), 2))
+    assert targets.shape == (2, ep.n_cycles, 14)
+    replayed = bench.replay_fn(sc, targets, ep.schedule.fixed)(d0)
+    np.testing.assert_allclose(replayed, qpos, atol=1e-4)
+    held = bench.ceiling_fn(sc, ep.n_cycles, ep.schedule.fixed)(d0)
+    assert np.abs(np.asarray(held) - np.asarray(qpos)).max() > 1e-2  # the fingers moved
 
 
 def test_modes_that_need_mjx_are_named_on_c_mujoco():
