@@ -90,8 +90,11 @@ def loop_targets_fn(ep: Episode):
             s = cycle(s, None)[0]
             return s, s.data.ctrl[act]
 
-        s, targets = jax.lax.scan(sent, ep.init(d, e, p), None, length=ep.n_cycles)
-        return targets, s.data.qpos
+        def block(s, _):  # the sweeps' loop nest (one scan a log row: XLA-GPU failed on one flat scan)
+            return jax.lax.scan(sent, s, None, length=ep.log_every)
+
+        s, targets = jax.lax.scan(block, ep.init(d, e, p), None, length=ep.n_logs)
+        return targets.reshape(ep.n_cycles, -1), s.data.qpos
 
     return jax.jit(jax.vmap(one))
 
