@@ -17,7 +17,7 @@ MODULES = sorted(p.relative_to(PACKAGE).with_suffix("").as_posix().replace("/", 
 CONTROLLER = [m for m in MODULES if m.startswith("controller.")]
 # the controller's own sections of the schema (its spec holds them) and the finger names: never Config
 CONTROLLER_MAY_TAKE_FROM_CONFIG = {"ControllerConfig", "ExplorationConfig", "EstimatorConfig", "GaitConfig",
-                                   "FINGERS", "traced_fields"}
+                                   "FINGERS", "MAX_VISION_LATENCY_CYCLES", "traced_fields"}
 # sim.impl='warp' checks that warp-lang is installed; mujoco.mjx is imported by the MJX
 # backends alone (it loads mujoco_warp's kernels: 4-5 s that sim.impl='mujoco' never needs)
 OPTIONAL_IMPORTS = {("world.scene", "warp"), ("world.scene", "mjx")}

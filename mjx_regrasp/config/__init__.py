@@ -19,6 +19,7 @@ from mjx_regrasp.config.io import (
 )
 from mjx_regrasp.config.schema import (
     FINGERS,
+    MAX_VISION_LATENCY_CYCLES,
     Config,
     ControllerConfig,
     EpisodeConfig,
@@ -39,7 +40,8 @@ from mjx_regrasp.config.schema import (
 from mjx_regrasp.config.validation import ConfigError
 
 __all__ = [
-    "FINGERS", "Config", "ConfigError", "ControllerConfig", "EpisodeConfig", "EstimatorConfig", "ExplorationConfig",
+    "FINGERS", "MAX_VISION_LATENCY_CYCLES", "Config", "ConfigError", "ControllerConfig", "EpisodeConfig",
+    "EstimatorConfig", "ExplorationConfig",
     "GaitConfig", "GraspConfig", "HoldConfig", "NoiseConfig", "ObjectConfig", "SimConfig", "config_from_dict",
     "is_traced", "leaves_impl_auto", "load_config", "merge_overrides", "parse_override", "read_toml", "sections",
     "static_values", "to_dict", "traced_fields", "traced_in", "traced_keys",

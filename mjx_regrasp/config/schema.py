@@ -20,6 +20,9 @@ from mjx_regrasp.config.validation import ConfigError, Section
 from mjx_regrasp.config.validation import field as _field
 
 FINGERS = ("th", "ff", "mf", "rf")  # the paper's T, F, M, R
+# the longest vision delay: the sensors' frame buffer and the filter's history hold this many
+# cycles and one, so the delay itself is traced (any latency, one compiled program)
+MAX_VISION_LATENCY_CYCLES = 50
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,8 +155,8 @@ class NoiseConfig(Section):
                                        doc="constant offset of each tactile position, fingertip frame")
     vision_rate_hz: float = _field(1000.0, 0.0, 1e4, lo_open=True, traced=True,
                                    doc="vision frames per second; at or above the control rate: every cycle")
-    vision_latency_cycles: int = _field(0, 0, 50, doc="control cycles from a frame's capture to its delivery "
-                                        "(sets a buffer: a new compile)")
+    vision_latency_cycles: int = _field(0, 0, MAX_VISION_LATENCY_CYCLES, traced=True,
+                                        doc="control cycles from a frame's capture to its delivery")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -165,7 +168,8 @@ class EstimatorConfig(Section):
 
     _key = "estimator"
     enabled: bool = _field(True, doc="false: the controller uses the latest vision frame as it is")
-    vision_latency_cycles: int = _field(-1, -1, 50, doc="the vision delay the filter is built for, in control "
+    vision_latency_cycles: int = _field(-1, -1, MAX_VISION_LATENCY_CYCLES, traced=True,
+                                        doc="the vision delay the filter is built for, in control "
                                         "cycles (the controller's own assumption; -1: the sensors' actual "
                                         "noise.vision_latency_cycles, as a calibrated robot knows it)")
     odometry: str = _field("rolling", choices=("contacts", "tips", "rolling", "none"),

@@ -127,7 +127,7 @@ class Controller:
 
     def init(self, z0: jax.Array, obs: Observation, params: ControlParams) -> ControllerCarry:
         ex = exploration.init(self.spec.explore, params.explore, jax.random.PRNGKey(0), 0.0, jnp.zeros(3))
-        es = estimation.init(obs, params.estimator, self.spec.vision_latency_cycles)
+        es = estimation.init(obs, params.estimator)
         own = self.own_reference
         return ControllerCarry(local=local_controller.init(z0), explore=ex, estimator=es,
                                ref_pos_m=obs.object_pos_m if own else None,

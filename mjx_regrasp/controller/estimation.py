@@ -49,7 +49,7 @@ dtheta a palm-frame rotation vector (R_true = exp(dtheta) R_est):
       MOVE's noisy frames was case a's largest error (63/64 within both bounds without it,
       53/64 with it; docs/results.md).
   correction (when a vision frame is delivered): the frame shows the pose L cycles ago
-      (L = noise.vision_latency_cycles, the latency the filter is built for), so its
+      (L = estimator.vision_latency_cycles, the latency the filter assumes, traced), so its
       innovation is taken against the estimate of that cycle, kept in a history, and the
       correction is applied to the present estimate and to the history alike (the motion
       since is the odometry's, which the correction does not change).
@@ -89,7 +89,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_regrasp.config import EstimatorConfig
+from mjx_regrasp.config import MAX_VISION_LATENCY_CYCLES, EstimatorConfig
 from mjx_regrasp.controller.observation import Observation
 from mjx_regrasp.controller.params import EstimatorParams
 from mjx_regrasp.controller.spatial import (
@@ -140,8 +140,8 @@ class EstimatorState(NamedTuple):
     prev_valid: jax.Array  # (4,) bool
     prev_rot: jax.Array  # (4, 3, 3) the distal orientations of the last cycle (rolling odometry)
     prev_contact_m: jax.Array  # (4, 3) the contact estimates of the last cycle (rolling odometry)
-    hist_pos_m: jax.Array  # (L+1, 3) estimates of the last L+1 cycles, newest first
-    hist_quat: jax.Array  # (L+1, 4)
+    hist_pos_m: jax.Array  # (MAX_VISION_LATENCY_CYCLES + 1, 3) estimates of the last cycles, newest first
+    hist_quat: jax.Array  # (MAX_VISION_LATENCY_CYCLES + 1, 4)
     odom_rotvec_rad: jax.Array  # (3,) the grasp's rotation in the last cycle (palm frame, before k)
     frames_used: jax.Array  # () int: vision frames fused
     frames_gated: jax.Array  # () int: vision frames dropped by the gate
@@ -153,9 +153,9 @@ class EstimatorState(NamedTuple):
     vision_var: jax.Array  # (2,) the vision's noise variance per axis: position (m^2), rotation (rad^2)
 
 
-def init(obs: Observation, p: EstimatorParams, latency_cycles: int) -> EstimatorState:
+def init(obs: Observation, p: EstimatorParams) -> EstimatorState:
     """Start at the first vision frame, with the vision's own uncertainty."""
-    n = latency_cycles + 1
+    n = MAX_VISION_LATENCY_CYCLES + 1
     cov = jnp.diag(jnp.concatenate([jnp.full(3, p.vision_pos_std_m**2), jnp.full(3, p.vision_rot_std_rad**2),
                                     _moving_prior(p)]))
     return EstimatorState(pos_m=obs.object_pos_m, quat=obs.object_quat, odom_scale=jnp.zeros(3),
@@ -237,8 +237,9 @@ def predict(cfg: EstimatorConfig, p: EstimatorParams, s: EstimatorState, odo: Od
 
 def correct(p: EstimatorParams, s: EstimatorState, z_pos: jax.Array, z_quat: jax.Array,
             fresh: jax.Array) -> EstimatorState:
-    """Fuse a delivered vision frame (it shows the pose of the oldest history entry)."""
-    nu = jnp.concatenate([z_pos - s.hist_pos_m[-1], quat_to_rotvec(quat_mul(z_quat, quat_conj(s.hist_quat[-1])))])
+    """Fuse a delivered vision frame (it shows the pose of the history entry L cycles old)."""
+    late = jnp.maximum(p.vision_latency_cycles, 0)  # -1 (the sensors' own) is resolved by the world
+    nu = jnp.concatenate([z_pos - s.hist_pos_m[late], quat_to_rotvec(quat_mul(z_quat, quat_conj(s.hist_quat[late])))])
     v = jnp.diag(jnp.repeat(s.vision_var, 3))
     h = jnp.eye(6, N_ERR)  # vision sees the present pose
     sm = h @ s.cov @ h.T + v

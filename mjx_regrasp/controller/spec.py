@@ -1,7 +1,7 @@
-"""What the controller may know besides its Observations: its own settings, the control
-period, and what it assumes of its sensors. Never the object, the grasp, the world's noise
-or the physics: the world builds a spec from the experiment's config
-(`world.episode.controller_spec`), and nothing else of that config reaches the controller."""
+"""What the controller may know besides its Observations: its own settings and the control
+period (the latency it assumes of its vision comes traced, in its params). Never the object,
+the grasp, the world's noise or the physics: the world builds a spec from the experiment's
+config (`world.episode.controller_spec`), and nothing else of that config reaches the controller."""
 
 from __future__ import annotations
 
@@ -21,4 +21,3 @@ class ControllerSpec:
     gait: GaitConfig = GaitConfig()
     control_dt_s: float = 0.01
     log_every: int = 5  # cycles whose ControlInfo the caller keeps: the quality measures are computed there
-    vision_latency_cycles: int = 0  # the delay the controller assumes of its vision frames (sizes its buffer)

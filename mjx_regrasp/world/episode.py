@@ -97,14 +97,11 @@ class LogRow(NamedTuple):
 
 
 def controller_spec(cfg: Config) -> ControllerSpec:
-    """What the controller is told of an experiment: its own sections, the control period,
-    the cycles whose decisions are logged, and the vision latency it assumes
-    (`estimator.vision_latency_cycles`; by default the sensors' actual one, as a robot with a
-    calibrated vision pipeline knows it). Nothing of the object, the grasp or the world's noise."""
-    assumed = cfg.estimator.vision_latency_cycles
+    """What the controller is told of an experiment: its own sections, the control period and
+    the cycles whose decisions are logged (the vision latency it assumes is traced: Params.control).
+    Nothing of the object, the grasp or the world's noise."""
     return ControllerSpec(controller=cfg.controller, explore=cfg.explore, estimator=cfg.estimator, gait=cfg.gait,
-                          control_dt_s=cfg.sim.control_dt_s, log_every=cfg.episode.log_every,
-                          vision_latency_cycles=cfg.noise.vision_latency_cycles if assumed < 0 else assumed)
+                          control_dt_s=cfg.sim.control_dt_s, log_every=cfg.episode.log_every)
 
 
 def rotation_about_x(q0, q):

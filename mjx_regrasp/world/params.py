@@ -36,8 +36,13 @@ class Params(NamedTuple):
 
     @property
     def control(self) -> ControlParams:
-        return ControlParams(controller=self.controller, explore=self.explore, estimator=self.estimator,
-                             gait=self.gait)
+        """What the controller is told: its own sections, the vision latency its filter assumes
+        resolved (estimator.vision_latency_cycles, or where that is -1 the sensors' actual
+        one, as a robot with a calibrated vision pipeline knows it)."""
+        assumed = self.estimator.vision_latency_cycles
+        estimator = self.estimator._replace(
+            vision_latency_cycles=jnp.where(assumed < 0, self.noise.vision_latency_cycles, assumed))
+        return ControlParams(controller=self.controller, explore=self.explore, estimator=estimator, gait=self.gait)
 
 
 _TYPES = {"controller": ControllerParams, "explore": ExploreParams, "noise": NoiseParams,

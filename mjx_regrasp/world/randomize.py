@@ -29,7 +29,7 @@ Where a value goes:
   included: an object or grasp value its own model variant with its own grasp, synthesised
   for its own friction (synthesised on the host before the sweep
   runs; an episode with none is a counted no-grasp row with its drawn values), a traced value
-  its own params row, any other value (gait.cycles, noise.vision_latency_cycles, ...) its
+  its own params row, any other value (gait.cycles, the gait preset, ...) its
   own compile group. The egg's mesh is compiled into MJX programs: on MJX every drawn egg
   size is its own group (C MuJoCo steps each episode's own MjModel).
 """

@@ -34,6 +34,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from mjx_regrasp.config import MAX_VISION_LATENCY_CYCLES
 from mjx_regrasp.controller.observation import Observation
 from mjx_regrasp.controller.spatial import quat_from_rotvec, quat_mul, unit
 from mjx_regrasp.world.params import NoiseParams
@@ -126,7 +127,7 @@ def init(scene: Scene, d, key: jax.Array, noise: NoiseParams) -> SensorState:
     """The episode's calibration and a vision buffer filled with the first frame (the object
     is welded then, so every frame before delivery shows the same pose)."""
     cal = calibration(key, noise, len(scene.index.hand_qpos))
-    n = scene.cfg.noise.vision_latency_cycles + 1
+    n = MAX_VISION_LATENCY_CYCLES + 1
     pos, quat = _vision_frame(scene, d, cal, jax.random.fold_in(key, CALIBRATION_STREAM + 1), noise)
     return SensorState(calibration=cal, frames_pos_m=jnp.tile(pos, (n, 1)), frames_quat=jnp.tile(quat, (n, 1)),
                        frames_new=jnp.zeros(n, bool), held_pos_m=pos, held_quat=quat)
@@ -157,9 +158,10 @@ def observe(scene: Scene, s: SensorState, d, key: jax.Array, noise: NoiseParams,
     frames_pos = jnp.concatenate([cpos[None], s.frames_pos_m[:-1]])
     frames_quat = jnp.concatenate([cquat[None], s.frames_quat[:-1]])
     frames_new = jnp.concatenate([new[None], s.frames_new[:-1]])
-    fresh = frames_new[-1]
-    held_pos = jnp.where(fresh, frames_pos[-1], s.held_pos_m)
-    held_quat = jnp.where(fresh, frames_quat[-1], s.held_quat)
+    late = noise.vision_latency_cycles
+    fresh = frames_new[late]
+    held_pos = jnp.where(fresh, frames_pos[late], s.held_pos_m)
+    held_quat = jnp.where(fresh, frames_quat[late], s.held_quat)
     q = d.qpos[jnp.asarray(idx.hand_qpos)] + cal.joint_rad
     q = q + noise.joint_angle_std_rad * jax.random.normal(k_joint, q.shape)
     obs = Observation(

@@ -77,14 +77,14 @@ CREEP_FACTORS = ["estimator.odom_scale_std=0.5", "estimator.odom_scale_walk_std=
 
 def _run(world, overrides=(), latency=0, creep_factors=True):
     cfg = load_config(overrides=[*(CREEP_FACTORS if creep_factors else []), *overrides])
-    p = params_of(cfg.estimator)
+    p = params_of(cfg.estimator)._replace(vision_latency_cycles=jnp.asarray(latency))  # as the world tells it
     _, _, tips, fp, fq, fresh = world
     obs = Observation(in_contact=jnp.ones((CYCLES, 4), bool), contact_pos_m=jnp.zeros((CYCLES, 4, 3)),
                       contact_normal=jnp.zeros((CYCLES, 4, 3)), normal_force_n=jnp.zeros((CYCLES, 4)),
                       contact_force_n=jnp.zeros((CYCLES, 4, 3)),
                       object_pos_m=jnp.asarray(fp), object_quat=jnp.asarray(fq), vision_fresh=jnp.asarray(fresh),
                       joint_pos_rad=jnp.zeros((CYCLES, 17)))
-    s0 = estimation.init(jax.tree.map(lambda x: x[0], obs), p, latency)
+    s0 = estimation.init(jax.tree.map(lambda x: x[0], obs), p)
     return _filter(cfg.estimator)(s0, p, obs, jnp.asarray(tips))
 
 
@@ -247,7 +247,7 @@ def test_step_is_the_same_under_vmap_and_jit():
                       object_pos_m=jnp.asarray(world[3][50]),
                       object_quat=jnp.asarray(world[4][50]), vision_fresh=jnp.asarray(True),
                       joint_pos_rad=jnp.zeros(17))
-    s = estimation.init(obs, p, 0)
+    s = estimation.init(obs, p)
     pts = jnp.stack([jnp.asarray(world[2][49]), jnp.asarray(world[2][50])])
     valid = jnp.ones(4, bool)
     one = jax.jit(lambda s, x: estimation.step(cfg, p, s, obs, _point_tips(x, valid), jnp.asarray(False)))(s, pts[1])
@@ -304,7 +304,7 @@ def test_rolling_odometry_sees_the_whole_turn_where_the_tip_centres_see_part():
                       normal_force_n=jnp.zeros(4), contact_force_n=jnp.zeros((4, 3)),
                       object_pos_m=jnp.asarray(o), object_quat=jnp.array([1.0, 0, 0, 0]),
                       vision_fresh=jnp.asarray(False), joint_pos_rad=jnp.zeros(17))
-    s0 = estimation.init(obs, p, 0)
+    s0 = estimation.init(obs, p)
     turned = {}
     for name, cfg in (("rolling", cfg_roll), ("tips", cfg_tips)):
         s = estimation.predict(cfg, p, s0, estimation.OdometryInput(jnp.asarray(c0), eye, jnp.asarray(contact), valid))

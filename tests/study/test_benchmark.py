@@ -88,6 +88,7 @@ max_cycles = 20
 "gait.rotation_step_rad" = {{ low = 0.035, high = 0.09, signed = true }}
 "gait.cycles" = {{ low = 1, high = 2, integer = true }}
 "noise.object_pos_std_m" = {{ low = 0.0, high = 0.002 }}
+"noise.vision_latency_cycles" = {{ low = 0, high = 5, integer = true }}
 """
 
 
@@ -106,7 +107,9 @@ def test_a_tiny_benchmark_runs_reports_and_reruns_an_episode_exactly(tmp_path, c
         assert list(e[f"randomize.{a.key}"]) == list(drawn[:, j]), a.key
     manifest = json.loads((out / "manifest.json").read_text())
     cycles = drawn[:, [a.key for a in spec.randomize].index("gait.cycles")]
-    assert manifest["compile_groups"] == len(set(cycles)) == 2  # C MuJoCo: every shape in one program per group
+    # C MuJoCo: every shape and latency (traced) in one program per cycle count
+    assert manifest["compile_groups"] == len(set(cycles)) == 2
+    assert len(set(drawn[:, [a.key for a in spec.randomize].index("noise.vision_latency_cycles")])) > 1
     table = pd.read_csv(out / "strata.csv")
     assert table.loc[0, "n"] == 6 and (out / "strata.png").is_file()
     doc = json.loads((out / "benchmark.json").read_text())

@@ -161,7 +161,7 @@ def test_every_shape_holds_one_finger_visit_and_a_point_without_a_grasp_is_count
 def test_a_finished_groups_program_is_released_before_the_next_is_built(tmp_path, sweep_reference, programs,
                                                                         monkeypatch):
     """A sweep holds a compile group's program only while that group's chunks run: one of many
-    groups (drawn latencies, orders) would otherwise keep every compiled program to the end
+    groups (drawn cycle counts, orders) would otherwise keep every compiled program to the end
     and run the process out of memory. Each group here gets a fresh handle onto the
     reference's compiled program (no new compile); what is checked is that the sweep drops the
     first group's handle before it asks for the second's, and every handle by the end."""

@@ -5,8 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_regrasp.config import EpisodeConfig, load_config
+from mjx_regrasp.config import EpisodeConfig, load_config, static_values
 from mjx_regrasp.controller.spec import ControllerSpec
+from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import scoring
 from mjx_regrasp.world.episode import controller_spec
 
@@ -80,13 +81,15 @@ def test_the_slide_distance_is_the_contacts_path_on_the_object_while_exploring()
 
 def test_the_controller_is_told_its_spec_and_its_own_latency_assumption():
     """controller_spec: the default config's spec is ControllerSpec() (which the controller's
-    own tests use); the vision latency the filter is built for is the sensors' unless the
+    own tests use), and a latency does not change it (traced: one program for every delay);
+    the vision latency the filter assumes (Params.control) is the sensors' unless the
     controller is told to assume another."""
     assert controller_spec(load_config()) == ControllerSpec()
     late = load_config(overrides=["noise.vision_latency_cycles=3"])
-    assert controller_spec(late).vision_latency_cycles == 3
+    assert static_values(late) == static_values(load_config())
+    assert int(params_mod.from_config(late).control.estimator.vision_latency_cycles) == 3
     wrong = load_config(overrides=["noise.vision_latency_cycles=3", "estimator.vision_latency_cycles=0"])
-    assert controller_spec(wrong).vision_latency_cycles == 0
+    assert int(params_mod.from_config(wrong).control.estimator.vision_latency_cycles) == 0
 
 
 def test_the_gain_time_is_the_best_gains_mean_arrival():

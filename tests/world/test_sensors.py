@@ -1,6 +1,5 @@
 """Tactile, vision and joint readings against C MuJoCo, and the noise model's statistics."""
 
-import dataclasses
 import functools
 
 import jax
@@ -10,7 +9,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjx_regrasp.config import FINGERS, NoiseConfig, load_config
+from mjx_regrasp.config import FINGERS, MAX_VISION_LATENCY_CYCLES, NoiseConfig
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world import sensors
 from mjx_regrasp.world.params import section_from_config
@@ -188,22 +187,29 @@ def test_calibration_biases_are_constant_per_episode_and_of_the_configured_size(
 def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state):
     """30 Hz against 100 Hz control, 3 cycles of latency: a frame is captured in cycles
     0, 4, 7, 10, ... (t * 0.01 s * 30 crosses an integer) and delivered 3 cycles later;
-    between deliveries the observation repeats the last frame."""
-    cfg = load_config(overrides=["sim.impl=jax", "noise.vision_latency_cycles=3"])
-    sc = dataclasses.replace(scene, cfg=cfg)
-    noise = section_from_config(NoiseConfig(object_pos_std_m=0.001, vision_rate_hz=30.0))
-    step = jax.jit(lambda s, k, t: sensors.observe(sc, s, mjx_state, k, noise, t))
-    s = sensors.init(sc, mjx_state, jax.random.PRNGKey(0), noise)
-    fresh, pos = [], []
-    for t in range(20):
-        s, o = step(s, jax.random.PRNGKey(t), jnp.asarray(t))
-        fresh.append(bool(o.vision_fresh))
-        pos.append(np.asarray(o.object_pos_m))
+    between deliveries the observation repeats the last frame. The latency is traced: 0, 3 and
+    the longest run one compiled program, and the delivered frames are the same, shifted."""
+    step = jax.jit(lambda s, k, t, noise: sensors.observe(scene, s, mjx_state, k, noise, t))
     captured = [t for t in range(20) if t == 0 or np.floor(t * 0.3 + 1e-6) > np.floor((t - 1) * 0.3 + 1e-6)]
-    assert [t for t in range(20) if fresh[t]] == [t + 3 for t in captured if t + 3 < 20]
-    for t in range(1, 20):
-        if not fresh[t]:
-            np.testing.assert_array_equal(pos[t], pos[t - 1])
+    seen = {}
+    for late in (0, 3, MAX_VISION_LATENCY_CYCLES):
+        noise = section_from_config(NoiseConfig(object_pos_std_m=0.001, vision_rate_hz=30.0,
+                                                vision_latency_cycles=late))
+        s = sensors.init(scene, mjx_state, jax.random.PRNGKey(0), noise)
+        fresh, pos = [], []
+        for t in range(20):
+            s, o = step(s, jax.random.PRNGKey(t), jnp.asarray(t), noise)
+            fresh.append(bool(o.vision_fresh))
+            pos.append(np.asarray(o.object_pos_m))
+        assert [t for t in range(20) if fresh[t]] == [t + late for t in captured if t + late < 20]
+        for t in range(1, 20):
+            if not fresh[t]:
+                np.testing.assert_array_equal(pos[t], pos[t - 1])
+        seen[late] = pos
+        if late == 0:
+            compiled = step._cache_size()  # the first latency's programs
+    np.testing.assert_array_equal(seen[3][3:], seen[0][:-3])  # the same frames, 3 cycles later
+    assert step._cache_size() == compiled  # other latencies: no new compile
 
 
 def test_noise_has_configured_mean_and_sigma(scene, mjx_state, observe_fn):
