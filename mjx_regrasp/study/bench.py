@@ -10,7 +10,8 @@ Modes (a "step" is one physics step of one episode: control cycles x substeps):
                    sensors or logs (what the closed loop cannot beat)
   replay           the closed loop's own physics: the servo targets it sent each cycle,
                    stepped again with no controller (its fingers move and press: the steps
-                   cost more than the ceiling's held ones)
+                   cost more than the ceiling's held ones); its row's replay_qpos_gap is how
+                   far the replay ends from where the loop ended
   mujoco_rollout   C MuJoCo, `mujoco.rollout` on all host cores, the same open loop
   sequential       C MuJoCo driven by the jitted controller one cycle at a time
                    (mujoco_driver, one episode)
@@ -152,9 +153,14 @@ def bench_mjx(cfg: Config, mode: str, batch: int, repeats: int = 1) -> dict:
         fn = ceiling_fn(sc, ep.n_cycles, ep.schedule.fixed)
         first, run = _timed(lambda: fn(d0), repeats)
     elif mode == "replay":
-        targets = jax.block_until_ready(loop_targets_fn(ep)(d0, jnp.asarray(idx), params_mod.broadcast(p, batch))[0])
+        targets, loop_qpos = loop_targets_fn(ep)(d0, jnp.asarray(idx), params_mod.broadcast(p, batch))
         fn = replay_fn(sc, targets, ep.schedule.fixed)
         first, run = _timed(lambda: fn(d0), repeats)
+        row = _row(mode, cfg.sim.impl, batch, cfg, ep, first, run)
+        # how far the replay ends from where the loop ended (another program: float rounding, which contact
+        # amplifies over long runs)
+        row["replay_qpos_gap"] = float(np.abs(np.asarray(fn(d0)) - np.asarray(loop_qpos)).max())
+        return row
     elif mode == "controller":
         fn = controller_fn(ep, ep.n_cycles)
         pb = params_mod.broadcast(p, batch)
