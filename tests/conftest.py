@@ -16,6 +16,8 @@ from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import load_config
 
 enable_compilation_cache()
+# every grasp is synthesised afresh in the tests (tests/world/test_grasp_cache.py sets a folder)
+os.environ["MJX_REGRASP_GRASP_CACHE"] = "off"
 
 HAS_WARP = importlib.util.find_spec("warp") is not None
 

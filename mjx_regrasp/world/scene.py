@@ -26,10 +26,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_regrasp.config import FINGERS, Config
+from mjx_regrasp.config import FINGERS, Config, to_dict
 from mjx_regrasp.controller import kinematics
 from mjx_regrasp.controller.spatial import quat_mul
-from mjx_regrasp.world import grasp_synthesis, hand_model, objects
+from mjx_regrasp.world import grasp_cache, grasp_synthesis, hand_model, objects
 
 if TYPE_CHECKING:
     from mujoco import mjx
@@ -235,25 +235,47 @@ def _check_impl(impl: str) -> None:
             ) from e
 
 
-@functools.lru_cache(maxsize=256)
-def _grasp_cached(cfg: Config, path: Path | None) -> grasp_synthesis.Grasp:
+# a process keeps every grasp it found (about 1 kB each): a sweep synthesises its drawn objects
+# before its chunks run and asks for them again as each chunk builds its scenes, and with 256
+# kept the benchmark's 365 grasps of 512 objects were each synthesised twice
+GRASPS_KEPT = 8192
+
+
+@functools.lru_cache(maxsize=GRASPS_KEPT)
+def _grasp_cached(cfg: Config, path: Path | None) -> grasp_synthesis.Grasp | grasp_synthesis.GraspError:
+    """The grasp, or the GraspError of an object without one: from this process's memory,
+    else the disk cache (grasp_cache), else grasp synthesis (and then kept on disk)."""
+    files = list(models_dir().glob("*.xml")) if path is None else [path.resolve(), *path.resolve().parent.glob("*.xml")]
+    name = grasp_cache.key(to_dict(cfg), files)
+    kept = grasp_cache.load(name)
+    if kept is not None:
+        return kept
     m = build_mj_model(cfg, path)
     index = make_index(m)
     kin = hand_model.from_mj_model(build_hand_model() if path is None else m)
-    return grasp_synthesis.synthesize(cfg, m, kin, index.hand_qpos, index.object_qpos, index.palm_pos,
-                                      index.palm_rot)
+    try:
+        result = grasp_synthesis.synthesize(cfg, m, kin, index.hand_qpos, index.object_qpos, index.palm_pos,
+                                            index.palm_rot)
+    except grasp_synthesis.GraspError as err:
+        result = err
+    grasp_cache.save(name, result)
+    return result
 
 
 def grasp_for(cfg: Config, path: Path | None = None) -> grasp_synthesis.Grasp:
     """The initial grasp of cfg's object (grasp synthesis). It depends on the object, the
     grasp settings, the model file, the grasp-matrix length scale and whether the gait
     returns the fingers (the carry preference) alone, and is
-    deterministic: computed once per process for each (a frozen Config is its own key).
+    deterministic: computed once per process for each (a frozen Config is its own key) and
+    kept on disk for later runs of the same code (grasp_cache).
     Raises grasp_synthesis.GraspError."""
     key = Config(object=cfg.object, grasp=cfg.grasp,
                  controller=dataclasses.replace(Config().controller, char_length_m=cfg.controller.char_length_m),
                  gait=dataclasses.replace(Config().gait, reposition=cfg.gait.reposition))
-    return _grasp_cached(key, None if path is None else Path(path))
+    result = _grasp_cached(key, None if path is None else Path(path))
+    if isinstance(result, grasp_synthesis.GraspError):
+        raise grasp_synthesis.GraspError(str(result))
+    return result
 
 
 def make_scene(cfg: Config, path: Path | None = None) -> Scene:
