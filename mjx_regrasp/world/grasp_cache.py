@@ -4,16 +4,19 @@ controller settings over the same drawn objects, does not synthesise every objec
 
 The folder is MJX_REGRASP_GRASP_CACHE (default ~/.cache/mjx_regrasp/grasps; "off": no disk
 cache). An entry's key is the grasp's inputs (the config that `scene.grasp_for` keys on, and
-the scene file) together with everything that computes it: every source file of the
-package, the model files, the versions of the libraries that the search calls and JAX's
-platform. So code that differs in any byte gets keys of its own, and an entry is read only
-by the code that wrote it. An object without a grasp is kept too (its GraspError message):
-refusals are the slowest searches. Entries are written whole (a temporary file, then a
-rename), so a run that is killed or a second process writing the same key leaves no torn
-entry."""
+the scene file) together with everything that computes it: the source of every module of
+the package that the scene and grasp synthesis import, directly or not (the config, the
+hand's kinematics, the force planner, the grasp quality, the objects), the model files, the
+versions of the libraries that the search calls and JAX's platform. So code that differs
+there in any byte gets keys of its own, and an entry is read only by the code that wrote it;
+a change to the controller's loop alone (its gait, estimator, local control) keeps them.
+An object without a grasp is kept too (its GraspError message): refusals are the slowest
+searches. Entries are written whole (a temporary file, then a rename), so a run that is
+killed or a second process writing the same key leaves no torn entry."""
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import json
@@ -40,14 +43,39 @@ def folder() -> Path | None:
     return None if value.strip().lower() == "off" else Path(value)
 
 
+ROOTS = ("world.scene", "world.grasp_synthesis")  # what grasp_for runs
+PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def sources(roots=ROOTS) -> list[Path]:
+    """The files of `roots` and of every package module they import, directly or not."""
+    seen: dict[str, Path] = {}
+    todo = list(roots)
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        base = PACKAGE / mod.replace(".", "/") if mod else PACKAGE
+        f = base.with_suffix(".py") if base.with_suffix(".py").is_file() else base / "__init__.py"
+        if not f.is_file():
+            continue  # a name imported from a module, not a module
+        seen[mod] = f
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "mjx_regrasp":
+                sub = node.module.partition(".")[2]
+                todo += [sub] + [f"{sub}.{a.name}" if sub else a.name for a in node.names]
+            elif isinstance(node, ast.Import):
+                todo += [a.name.partition(".")[2] for a in node.names if a.name.split(".")[0] == "mjx_regrasp"]
+    return sorted(seen.values())
+
+
 @functools.cache
 def code_fingerprint() -> str:
-    """sha256 over the package's sources, the library versions and JAX's platform (the IK
-    runs in JAX on its default device)."""
+    """sha256 over the sources grasp synthesis runs (`sources`), the library versions and
+    JAX's platform (the IK runs in JAX on its default device)."""
     h = hashlib.sha256(f"format {FORMAT}".encode())
-    package = Path(__file__).resolve().parents[1]
-    for f in sorted(package.rglob("*.py")):
-        h.update(str(f.relative_to(package)).encode() + b"\0" + f.read_bytes())
+    for f in sources():
+        h.update(str(f.relative_to(PACKAGE)).encode() + b"\0" + f.read_bytes())
     versions = (jax.__version__, mujoco.__version__, np.__version__, scipy.__version__, jax.default_backend())
     h.update(repr(versions).encode())
     return h.hexdigest()

@@ -2,6 +2,9 @@
 result is the one the search gave, bit for bit, and is read only by the same code and inputs.
 The search itself is replaced by a stand-in here (its own tests: test_grasp_synthesis.py)."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -103,3 +106,16 @@ def test_a_process_keeps_every_object_of_a_large_sweep(search, monkeypatch):
         for r in radii:
             scene.grasp_for(_cfg(r))
     assert len(search) == len(radii) <= scene.GRASPS_KEPT
+
+
+def test_the_key_covers_every_module_that_grasp_synthesis_loads():
+    """The fingerprint's sources are every package module that importing the scene and
+    grasp synthesis loads (a fresh interpreter), and not the controller's loop."""
+    code = ("import sys; import mjx_regrasp.world.scene, mjx_regrasp.world.grasp_synthesis; "
+            "print(' '.join(m for m in sys.modules if m.startswith('mjx_regrasp.')))")
+    loaded = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.split()
+    names = {str(f.relative_to(grasp_cache.PACKAGE).with_suffix("")).replace("/", ".").removesuffix(".__init__")
+             for f in grasp_cache.sources()}
+    assert {m.removeprefix("mjx_regrasp.") for m in loaded} <= names
+    assert {"world.grasp_synthesis", "controller.kinematics", "controller.force_planner", "config.schema"} <= names
+    assert not {"controller.core", "controller.estimation", "world.episode", "backends.c_mujoco"} & names
