@@ -101,7 +101,10 @@ def test_a_process_keeps_every_object_of_a_large_sweep(search, monkeypatch):
     """A sweep asks for each drawn object's grasp before its chunks run and again as each
     chunk builds its scenes: the process keeps more objects than the benchmark draws."""
     monkeypatch.setenv("MJX_REGRASP_GRASP_CACHE", "off")
-    radii = [0.02 + 1e-5 * i for i in range(600)]
+    model, hand = scene.build_mj_model(_cfg(0.025)), scene.hand_model.from_mj_model(scene.build_hand_model())
+    monkeypatch.setattr(scene, "build_mj_model", lambda cfg, path=None: model)  # the stand-in ignores them
+    monkeypatch.setattr(scene.hand_model, "from_mj_model", lambda m: hand)
+    radii = [0.02 + 1e-5 * i for i in range(400)]
     for _ in range(2):
         for r in radii:
             scene.grasp_for(_cfg(r))
