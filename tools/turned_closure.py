@@ -21,8 +21,8 @@ import numpy as np
 import pandas as pd
 
 from mjx_regrasp.config import FINGERS
-from mjx_regrasp.study import experiments, sweep_spec
-from mjx_regrasp.world import grasp_synthesis, randomize, scene
+from mjx_regrasp.study import experiments, sweep, sweep_spec
+from mjx_regrasp.world import grasp_synthesis, scene
 
 BANDS = ((0.0, 0.85), (0.85, 1.0), (1.0, math.inf))  # grasp.cone_fraction's default, the cone's edge
 
@@ -48,12 +48,13 @@ def main() -> None:
     ap.add_argument("--every", action="store_true", help="print every episode's fractions")
     args = ap.parse_args()
     df = pd.read_parquet(args.store / "episodes.parquet")
-    _, spec = experiments._store_spec(args.store)
-    cfgs = [sweep_spec.point_config(spec, p) for p in sweep_spec.points(spec)]
-    drawn = randomize.draw(spec.randomize, spec.seed, range(spec.episodes_per_point))
+    manifest, spec = experiments.store_spec(args.store)
+    cfgs = sweep.episode_configs(spec, [sweep_spec.point_config(spec, p) for p in manifest["points"]])
+    if cfgs is None:
+        raise SystemExit(f"{args.store}: its sweep draws no per-episode objects or tasks ([randomize])")
     rows = []
     for r in df[~df.no_grasp].itertuples():
-        cfg = randomize.episode_config(cfgs[r.point], spec.randomize, drawn[r.episode], f"episode {r.episode}")
+        cfg = cfgs[(r.point, r.episode)]
         fr = thumb_set_fractions(cfg, scene.grasp_for(cfg))
         rows.append({"point": r.point, "episode": r.episode, "shape": cfg.object.shape, "cycles": cfg.gait.cycles,
                      "held": not r.dropped, "regrasps": r.regrasps_completed, "worst": max(fr),

@@ -163,7 +163,8 @@ def reproduce(name: str, cfg: Config, out: Path) -> dict:
     return doc
 
 
-def _store_spec(store_dir: Path):
+def store_spec(store_dir: Path):
+    """A sweep store's manifest and the sweep spec it ran."""
     manifest = store.read_manifest(store_dir)
     spec_doc = dict(manifest["spec"])
     if not spec_doc["random"]["axes"]:
@@ -174,7 +175,7 @@ def _store_spec(store_dir: Path):
 def check_store_episodes(store_dir: Path, picks: list[tuple[int, int]]) -> None:
     """Every (point, episode) pick is one the store holds (a ConfigError before anything runs
     or is drawn)."""
-    manifest, spec = _store_spec(Path(store_dir))
+    manifest, spec = store_spec(Path(store_dir))
     n_points = len(manifest["points"])
     for p, e in picks:
         if not 0 <= p < n_points:
@@ -194,7 +195,7 @@ def store_episode(store_dir: Path, point: int, episode: int, overrides=(), progr
     (its controller in fixed blocks) the values are the store's exactly."""
     store_dir = Path(store_dir)
     check_store_episodes(store_dir, [(point, episode)])
-    manifest, spec = _store_spec(store_dir)
+    manifest, spec = store_spec(store_dir)
     cfg = point_config(spec, manifest["points"][point])
     if overrides:
         cfg = resolve_impl(config_from_dict(to_dict(cfg), overrides))

@@ -35,16 +35,14 @@ from mjx_regrasp.world.grasp_synthesis import Grasp, GraspError
 ARRAYS = ("object_pos_palm_m", "object_quat_palm", "azimuth_rad", "z_touch", "z_press", "contacts_palm_m",
           "normals_palm")
 FORMAT = 1  # the entry layout below
+ROOTS = ("world.scene", "world.grasp_synthesis")  # what grasp_for runs
+PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def folder() -> Path | None:
     """The cache folder, or None where MJX_REGRASP_GRASP_CACHE is "off"."""
     value = os.environ.get("MJX_REGRASP_GRASP_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "grasps"))
     return None if value.strip().lower() == "off" else Path(value)
-
-
-ROOTS = ("world.scene", "world.grasp_synthesis")  # what grasp_for runs
-PACKAGE = Path(__file__).resolve().parents[1]
 
 
 def sources(roots=ROOTS) -> list[Path]:
