@@ -3,7 +3,7 @@ cone as the object turns: for every episode with a grasp, the planned forces of 
 holds the object in a thumb visit (fore, middle and ring fingers: the thumb left out), with
 the fingertips at the grasp's palm-frame directions (where RETURN brings them back) and the
 object turned as at the start of each gait cycle (k x len(gait.order) steps, k < gait.cycles),
-as a fraction of the cone's half angle (grasp_synthesis.closure's measure); then held
+as a fraction of the cone's half angle (grasp_synthesis.set_closure); then held
 against the worst of those fractions. A sphere's fraction is the same at every turn; a
 non-round object presents other normals at the same directions once it has turned.
 
@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mjx_regrasp.config import FINGERS
+from mjx_regrasp.config import FINGERS, GraspConfig
 from mjx_regrasp.study import experiments, sweep, sweep_spec
 from mjx_regrasp.world import grasp_synthesis, scene
 
-BANDS = ((0.0, 0.85), (0.85, 1.0), (1.0, math.inf))  # grasp.cone_fraction's default, the cone's edge
+BANDS = ((0.0, GraspConfig().cone_fraction), (GraspConfig().cone_fraction, 1.0), (1.0, math.inf))  # and the edge
 
 
 def thumb_set_fractions(cfg, grasp) -> list[float]:
@@ -36,9 +36,8 @@ def thumb_set_fractions(cfg, grasp) -> list[float]:
     for k in range(max(cfg.gait.cycles, 1)):
         pts, nrm = grasp_synthesis.contacts(cfg, grasp.azimuth_rad,
                                             grasp_synthesis.turned(grasp.object_quat_palm, k * step), el)
-        cos, _ = grasp_synthesis._set_closure(pts, nrm, cfg.controller.char_length_m)
-        angle = np.arccos(np.clip(np.asarray(cos[FINGERS.index("th")], np.float64), -1.0, 1.0)).max()
-        out.append(float(angle / math.atan(cfg.object.friction)))
+        fraction, _ = grasp_synthesis.set_closure(cfg, pts, nrm)
+        out.append(float(fraction[FINGERS.index("th")]))
     return out
 
 

@@ -151,13 +151,20 @@ def _cached_rotation(quat: tuple[float, ...], x64: bool) -> np.ndarray:
     return rot
 
 
-def closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> dict:
-    """For every three-finger set: the worst of the force planner's forces (its own plan,
-    as the controller makes it) by angle from the inward normal, as a fraction of the cone
-    half angle, and the smallest sigma_min."""
+def set_closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per three-finger set (set i: all but finger i, FINGERS order): the worst of the force
+    planner's forces (its own plan, as the controller makes it) by angle from the inward
+    normal, as a fraction of the cone half angle; and the set's sigma_min."""
     cosang, sig = _set_closure(jnp.asarray(points), jnp.asarray(normals), cfg.controller.char_length_m)
-    worst = float(np.arccos(np.clip(np.asarray(cosang, np.float64), -1.0, 1.0)).max())
-    return {"cone_fraction": worst / math.atan(cfg.object.friction), "sigma_min": float(np.min(sig))}
+    worst = np.arccos(np.clip(np.asarray(cosang, np.float64), -1.0, 1.0)).max(axis=1)
+    return worst / math.atan(cfg.object.friction), np.asarray(sig)
+
+
+def closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> dict:
+    """Over every three-finger set (set_closure): the worst cone fraction and the smallest
+    sigma_min."""
+    fraction, sig = set_closure(cfg, points, normals)
+    return {"cone_fraction": float(fraction.max()), "sigma_min": float(np.min(sig))}
 
 
 @jax.jit
