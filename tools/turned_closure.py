@@ -24,7 +24,8 @@ from mjx_regrasp.config import FINGERS, GraspConfig
 from mjx_regrasp.study import experiments, sweep, sweep_spec
 from mjx_regrasp.world import grasp_synthesis, scene
 
-BANDS = ((0.0, GraspConfig().cone_fraction), (GraspConfig().cone_fraction, 1.0), (1.0, math.inf))  # and the edge
+MARGIN = GraspConfig().cone_fraction  # grasp synthesis's default closure margin
+BANDS = ((0.0, MARGIN), (MARGIN, 1.0), (1.0, math.inf))  # inside the margin, up to the cone's edge, past it
 
 
 def thumb_set_fractions(cfg, grasp) -> list[float]:
