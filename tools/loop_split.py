@@ -4,7 +4,7 @@ state, wall and CPU seconds a call), the loop's own physics alone (the servo tar
 closed loop sent, stepped again by the same thread pool, cycle by cycle and episode by
 episode), and `mujoco.rollout`'s open loop (bench's mujoco_rollout: constant targets).
 
-  .venv/bin/python tools/loop_split.py --batch 64 --set gait.max_visits=1 [--out FILE.json]
+  .venv/bin/python tools/loop_split.py --batch 64 --set gait.max_visits=1 [--threads 1 2 4] [--out FILE.json]
 
 The physics of the closed loop is not the open loop's: its fingers move and press, and its
 steps cost more. On a 2-core CPU the controller and the physics threads share the same
@@ -19,7 +19,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
+import mujoco
 import numpy as np
+from mujoco import rollout as mj_rollout
 
 from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.backends.xla import enable_compilation_cache
@@ -93,11 +95,41 @@ def physics_alone(scene, fixed_cycles, targets, nthread, episode_major=False):
     return time.perf_counter() - t0, cpu_s() - c0, datas
 
 
+def physics_by_rollout(scene, fixed_cycles, targets, nthread):
+    """The same targets, one `mujoco.rollout` call a cycle for the whole batch (its C threads
+    step every episode without the GIL), each episode's state carried from the call before:
+    (wall s, CPU s). Not the loop's values: the FULLPHYSICS state that rollout carries leaves out
+    the solver's warm start, which mj_step keeps in each MjData."""
+    m, weld, sub = scene.mj_model, scene.index.hold_weld, scene.cfg.sim.substeps
+    n_cycles, batch = targets.shape[:2]
+    d0 = scene_mod.mj_reset(scene)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros((batch, mujoco.mj_stateSize(m, spec)))
+    mujoco.mj_getState(m, d0, state[0], spec)
+    state[:] = state[0]
+    ctrl = np.tile(d0.ctrl, (batch, sub, 1))
+    act = scene.index.actuators
+    datas, models = [mujoco.MjData(m) for _ in range(nthread)], [m] * batch
+    out = np.zeros((batch, sub, state.shape[1]))
+    sensors = np.zeros((batch, sub, m.nsensordata))
+    t0, c0 = time.perf_counter(), cpu_s()
+    with mj_rollout.Rollout(nthread=nthread) as pool:
+        for t in range(n_cycles):
+            for d in datas:
+                d.eq_active[weld] = int(t < fixed_cycles)
+            ctrl[:, :, act] = targets[t][:, None, :]
+            pool.rollout(models, datas, state, ctrl, nstep=sub, skip_checks=True, state=out, sensordata=sensors)
+            state = out[:, -1].copy()
+    return time.perf_counter() - t0, cpu_s() - c0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=c_mujoco.CONTROLLER_BLOCK)
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     ap.add_argument("--repeats", type=int, default=2, help="each stage's best of this many runs")
+    ap.add_argument("--threads", type=int, nargs="+", default=[],
+                    help="also the physics alone (and by rollout) on each of these thread counts")
     ap.add_argument("--out", help="write the figures as JSON here")
     args = ap.parse_args()
     if not 0 < args.batch <= c_mujoco.CONTROLLER_BLOCK:
@@ -123,6 +155,13 @@ def main() -> None:
     warm = min((physics_alone(scene, fixed, targets, nthread, episode_major=True) for _ in range(args.repeats)),
                key=lambda r: r[0])
     roll = bench.bench_mujoco_rollout(cfg, n, args.repeats)
+    by_rollout = min((physics_by_rollout(scene, fixed, targets, nthread) for _ in range(args.repeats)),
+                     key=lambda r: r[0])
+    scaling = {k: {"physics_alone_steps_per_s": steps / min(physics_alone(scene, fixed, targets, k)[0]
+                                                             for _ in range(args.repeats)),
+                   "by_rollout_steps_per_s": steps / min(physics_by_rollout(scene, fixed, targets, k)[0]
+                                                         for _ in range(args.repeats))}
+               for k in args.threads}
     cycles = ep.n_cycles
     wall, cpu, stages = loop
     doc = {
@@ -135,6 +174,8 @@ def main() -> None:
         "physics_alone_one_thread_steps_per_s": steps / phys1[0],
         "physics_alone_episode_major_steps_per_s": steps / warm[0],
         "mujoco_rollout_steps_per_s": roll["steps_per_s"],
+        "physics_by_rollout_steps_per_s": steps / by_rollout[0], "physics_by_rollout_cpu_s": by_rollout[1],
+        "by_threads": scaling,
         # on these cores the loop cannot run faster than the CPU its physics and its controller need
         "cpu_bound_steps_per_s": n * cfg.sim.substeps / ((phys[1] / cycles + ctrl[1]) / nthread),
         "commit": git_commit(), "overrides": args.overrides,
@@ -151,10 +192,15 @@ def main() -> None:
     for name, key in (("its physics alone", "physics_alone_steps_per_s"),
                       ("  on one thread", "physics_alone_one_thread_steps_per_s"),
                       ("  episode by episode", "physics_alone_episode_major_steps_per_s"),
+                      ("  one rollout call a cycle", "physics_by_rollout_steps_per_s"),
                       ("mujoco.rollout open loop", "mujoco_rollout_steps_per_s")):
         print(f"  {name:27s} {doc[key]:10,.0f}  {doc[key] / r:6.1%}")
     print(f"  CPU bound (physics alone + controller alone CPU, over {nthread} cores) "
           f"{doc['cpu_bound_steps_per_s']:,.0f}  {doc['cpu_bound_steps_per_s'] / r:6.1%}")
+    for k, v in scaling.items():
+        print(f"  {k:3d} threads: physics alone {v['physics_alone_steps_per_s']:10,.0f}  "
+              f"{v['physics_alone_steps_per_s'] / r:6.1%}; one rollout call a cycle "
+              f"{v['by_rollout_steps_per_s']:10,.0f}  {v['by_rollout_steps_per_s'] / r:6.1%}")
     if args.out:
         with open(args.out, "w") as f:
             json.dump(doc, f, indent=1)
