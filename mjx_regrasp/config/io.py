@@ -35,8 +35,9 @@ def _build(cls, data: Mapping[str, Any], prefix: str):
         where = f"{prefix}." if prefix else ""
         raise ConfigError(f"unknown key {where}{unknown[0]}; allowed: {sorted(names)}")
     presets = getattr(cls, "_presets", None)
-    if presets is not None and data.get("preset", next(iter(presets))) in presets:
-        data = {**presets[data.get("preset", next(iter(presets)))], **data}  # the preset under the given keys
+    preset = None if presets is None else data.get("preset", next(iter(presets)))
+    if isinstance(preset, str) and preset in presets:  # anything else: the preset field's own check refuses it
+        data = {**presets[preset], **data}  # the preset under the given keys
     kwargs = {}
     for name, value in data.items():
         ftype = hints[name]

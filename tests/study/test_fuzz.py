@@ -6,7 +6,7 @@ import dataclasses
 import tomllib
 
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mjx_regrasp.config import ConfigError, config_from_dict, load_config, sections
@@ -38,6 +38,8 @@ def _parses_or_refuses(fn, *args):
 
 @SETTINGS
 @given(config_dicts)
+@example({"gait": {"preset": []}})  # an unhashable preset name (found by this test): a ConfigError, not a TypeError
+@example({"gait": {"preset": {"a": 1}}, "sim": {"impl": 3}})
 def test_any_config_dict_builds_or_is_a_config_error(data):
     _parses_or_refuses(config_from_dict, data)
 
