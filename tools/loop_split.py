@@ -102,11 +102,7 @@ def physics_by_rollout(scene, fixed_cycles, targets, nthread):
     the solver's warm start, which mj_step keeps in each MjData."""
     m, weld, sub = scene.mj_model, scene.index.hold_weld, scene.cfg.sim.substeps
     n_cycles, batch = targets.shape[:2]
-    d0 = scene_mod.mj_reset(scene)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.zeros((batch, mujoco.mj_stateSize(m, spec)))
-    mujoco.mj_getState(m, d0, state[0], spec)
-    state[:] = state[0]
+    state, d0 = bench.rollout_start(scene, batch)
     ctrl = np.tile(d0.ctrl, (batch, sub, 1))
     act = scene.index.actuators
     datas, models = [mujoco.MjData(m) for _ in range(nthread)], [m] * batch

@@ -178,6 +178,16 @@ def mujoco_split(prog, episodes, params) -> dict[str, float]:
     return {k: timings.get(k, 0.0) for k in c_mujoco.STAGES}
 
 
+def rollout_start(sc: scene_mod.Scene, batch: int) -> tuple[np.ndarray, mujoco.MjData]:
+    """`mujoco.rollout`'s start at the welded grasp: the FULLPHYSICS state of `batch` episodes
+    (batch, nstate), and the reset MjData it was read from (its ctrl: the grasp's targets)."""
+    md0 = scene_mod.mj_reset(sc)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.zeros(mujoco.mj_stateSize(sc.mj_model, spec))
+    mujoco.mj_getState(sc.mj_model, md0, state0, spec)
+    return np.tile(state0, (batch, 1)), md0
+
+
 def bench_mujoco_rollout(cfg: Config, batch: int, repeats: int = 1, nthread: int | None = None) -> dict:
     """C MuJoCo on every host core: the fixed phase with the weld on, then released, at the
     initial servo targets (open loop), `batch` episodes."""
@@ -185,11 +195,7 @@ def bench_mujoco_rollout(cfg: Config, batch: int, repeats: int = 1, nthread: int
     ep = Episode(sc, cfg)
     m = sc.mj_model
     nthread = nthread or os.cpu_count() or 1
-    md0 = scene_mod.mj_reset(sc)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.zeros(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, md0, state0, spec)
-    states = np.tile(state0, (batch, 1))
+    states, md0 = rollout_start(sc, batch)
     ctrl = np.tile(md0.ctrl, (batch, 1, 1))
     datas = [mujoco.MjData(m) for _ in range(nthread)]
     n_fixed = ep.schedule.fixed * cfg.sim.substeps
