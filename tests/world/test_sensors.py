@@ -64,6 +64,13 @@ def observe_fn(scene):
     return jax.jit(lambda d, k, n: read(scene, d, k, n))
 
 
+@pytest.fixture(scope="module")
+def observe_step(scene, mjx_state):
+    """One cycle of the sensors at the held state, the noise an argument: one compile for the
+    tests of calibration and of vision's rate and latency."""
+    return jax.jit(lambda s, k, t, noise: sensors.observe(scene, s, mjx_state, k, noise, t))
+
+
 def _c_contacts(scene, md):
     """Per finger: normal force (mj_contactForce), position, normal (tip -> object) and the
     whole force on the object, world."""
@@ -158,19 +165,19 @@ def test_contact_presence_comes_from_the_measured_force(scene, free_state, mjx_s
     assert bool(jnp.all(held.in_contact))
 
 
-def test_calibration_biases_are_constant_per_episode_and_of_the_configured_size(scene, mjx_state):
+def test_calibration_biases_are_constant_per_episode_and_of_the_configured_size(scene, mjx_state, observe_fn,
+                                                                              observe_step):
     """A bias is drawn once from the episode key: the same in every cycle of an episode, its
     magnitude as configured (pose and tactile offsets), +- the joint bias on every encoder."""
     noise = section_from_config(NoiseConfig(contact_pos_std_m=0.0, force_std_n=0.0, object_pos_bias_m=0.002,
                                             object_rot_bias_rad=0.02, joint_angle_bias_rad=0.02,
                                             contact_pos_bias_m=0.001))
-    clean = sensors.read(scene, mjx_state, jax.random.PRNGKey(0), NO_NOISE)
+    clean = observe_fn(mjx_state, jax.random.PRNGKey(0), NO_NOISE)
     s0 = sensors.init(scene, mjx_state, jax.random.PRNGKey(5), noise)
-    step = jax.jit(lambda s, k, t: sensors.observe(scene, s, mjx_state, k, noise, t))
     readings = []
     s = s0
     for t in range(3):
-        s, o = step(s, jax.random.PRNGKey(100 + t), jnp.asarray(t))
+        s, o = observe_step(s, jax.random.PRNGKey(100 + t), jnp.asarray(t), noise)
         readings.append(o)
     for o in readings:
         assert np.linalg.norm(np.asarray(o.object_pos_m - clean.object_pos_m)) == pytest.approx(0.002, abs=1e-6)
@@ -184,12 +191,12 @@ def test_calibration_biases_are_constant_per_episode_and_of_the_configured_size(
     assert not np.allclose(np.asarray(other.object_pos_m), np.asarray(s0.calibration.object_pos_m))
 
 
-def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state):
+def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state, observe_step):
     """30 Hz against 100 Hz control, 3 cycles of latency: a frame is captured in cycles
     0, 4, 7, 10, ... (t * 0.01 s * 30 crosses an integer) and delivered 3 cycles later;
     between deliveries the observation repeats the last frame. The latency is traced: 0, 3 and
     the longest run one compiled program, and the delivered frames are the same, shifted."""
-    step = jax.jit(lambda s, k, t, noise: sensors.observe(scene, s, mjx_state, k, noise, t))
+    step = observe_step
     captured = [t for t in range(20) if t == 0 or np.floor(t * 0.3 + 1e-6) > np.floor((t - 1) * 0.3 + 1e-6)]
     seen = {}
     for late in (0, 3, MAX_VISION_LATENCY_CYCLES):
