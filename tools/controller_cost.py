@@ -14,7 +14,7 @@ import argparse
 import json
 import os
 
-from loop_split import controller_alone
+from loop_split import best_of, controller_alone
 
 from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.backends.xla import enable_compilation_cache
@@ -38,7 +38,7 @@ def cost(overrides: list[str], calls: int, repeats: int) -> dict:
     driver = c_mujoco.BatchDriver(Episode(scene, cfg), [scene], nthread=os.cpu_count() or 1)
     n = c_mujoco.CONTROLLER_BLOCK
     params = params_mod.broadcast(params_mod.from_config(cfg), n)
-    wall, cpu = min((controller_alone(driver, scene, params, n, calls) for _ in range(repeats)), key=lambda r: r[0])
+    wall, cpu = best_of(repeats, controller_alone, driver, scene, params, n, calls)
     return {"overrides": overrides, "ms_per_call": 1e3 * wall, "cpu_ms_per_call": 1e3 * cpu}
 
 

@@ -50,6 +50,11 @@ class Recorder:
         return out
 
 
+def best_of(repeats, run, *args, **kw):
+    """The fastest of `repeats` runs of `run(*args, **kw)`, each returning (wall s, ...)."""
+    return min((run(*args, **kw) for _ in range(repeats)), key=lambda r: r[0])
+
+
 def closed_loop(driver, batch, params):
     timings: dict = {}
     t0, c0 = time.perf_counter(), cpu_s()
@@ -143,20 +148,18 @@ def main() -> None:
     closed_loop(driver, n, params)  # compiles, and records the targets
     driver._cycle = rec.cycle
     targets = np.stack(rec.targets[:ep.n_cycles])[:, :n]
-    loop = min((closed_loop(driver, n, params) for _ in range(args.repeats)), key=lambda r: r[0])
-    ctrl = min((controller_alone(driver, scene, params, n, 200) for _ in range(args.repeats)), key=lambda r: r[0])
+    loop = best_of(args.repeats, closed_loop, driver, n, params)
+    ctrl = best_of(args.repeats, controller_alone, driver, scene, params, n, 200)
     fixed = ep.schedule.fixed
-    phys = min((physics_alone(scene, fixed, targets, nthread) for _ in range(args.repeats)), key=lambda r: r[0])
-    phys1 = min((physics_alone(scene, fixed, targets, 1) for _ in range(args.repeats)), key=lambda r: r[0])
-    warm = min((physics_alone(scene, fixed, targets, nthread, episode_major=True) for _ in range(args.repeats)),
-               key=lambda r: r[0])
+    phys = best_of(args.repeats, physics_alone, scene, fixed, targets, nthread)
+    phys1 = best_of(args.repeats, physics_alone, scene, fixed, targets, 1)
+    warm = best_of(args.repeats, physics_alone, scene, fixed, targets, nthread, episode_major=True)
     roll = bench.bench_mujoco_rollout(cfg, n, args.repeats)
-    by_rollout = min((physics_by_rollout(scene, fixed, targets, nthread) for _ in range(args.repeats)),
-                     key=lambda r: r[0])
-    scaling = {k: {"physics_alone_steps_per_s": steps / min(physics_alone(scene, fixed, targets, k)[0]
-                                                             for _ in range(args.repeats)),
-                   "by_rollout_steps_per_s": steps / min(physics_by_rollout(scene, fixed, targets, k)[0]
-                                                         for _ in range(args.repeats))}
+    by_rollout = best_of(args.repeats, physics_by_rollout, scene, fixed, targets, nthread)
+    scaling = {k: {"physics_alone_steps_per_s": steps / best_of(args.repeats, physics_alone, scene, fixed, targets,
+                                                                k)[0],
+                   "by_rollout_steps_per_s": steps / best_of(args.repeats, physics_by_rollout, scene, fixed, targets,
+                                                             k)[0]}
                for k in args.threads}
     cycles = ep.n_cycles
     wall, cpu, stages = loop
