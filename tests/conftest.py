@@ -8,6 +8,8 @@ from __future__ import annotations
 import fcntl
 import importlib.util
 import os
+import shutil
+import tempfile
 
 import jax
 import pytest
@@ -16,8 +18,12 @@ from mjx_regrasp.backends.xla import enable_compilation_cache
 from mjx_regrasp.config import load_config
 
 enable_compilation_cache()
-# every grasp is synthesised afresh in the tests (tests/world/test_grasp_cache.py sets a folder)
-os.environ["MJX_REGRASP_GRASP_CACHE"] = "off"
+# grasps: a fresh folder a test session (nothing from earlier runs), made by the first process
+# (xdist's controller) and inherited by its workers, their subprocesses and the notebooks'
+# kernels, so that each object is synthesised once a session rather than once a process.
+# The tests of the search itself turn it off (test_grasp_synthesis, test_grasp_cache)
+if "PYTEST_XDIST_WORKER" not in os.environ:
+    os.environ["MJX_REGRASP_GRASP_CACHE"] = tempfile.mkdtemp(prefix="mjx-regrasp-grasps-")
 
 HAS_WARP = importlib.util.find_spec("warp") is not None
 
@@ -27,12 +33,18 @@ HAS_WARP = importlib.util.find_spec("warp") is not None
 # module that reads another's programs from the persistent compile cache comes after it:
 # test_sensors' and test_bench's after test_scene's, test_cli's after test_rollout's, the
 # benchmark notebook's after test_benchmark's, the tutorial's after test_render's. test_scene
-# comes between the two modules that use the reference sweep (sweep_reference, run once a
-# session), so the workers do not compile the same programs at once
-SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_sweep.py", "test_grasp_synthesis.py",
-                 "test_episode.py", "test_sensors.py", "test_benchmark.py", "test_tune.py", "test_render.py",
-                 "estimator.ipynb", "test_c_mujoco.py", "test_rollout.py", "test_bench.py", "test_controller.py",
-                 "benchmark.ipynb", "test_randomize.py", "test_cli.py", "test_models.py", "tutorial.ipynb")
+# comes between the first two modules that use the reference sweep (sweep_reference, run once
+# a session), so the workers do not compile the same programs at once
+SLOWEST_FIRST = ("test_sweep_backends.py", "test_scene.py", "test_warp.py", "test_sweep.py",
+                 "test_grasp_synthesis.py", "test_episode.py", "test_sensors.py", "test_benchmark.py",
+                 "test_tune.py", "test_render.py", "estimator.ipynb", "test_c_mujoco.py", "test_rollout.py",
+                 "test_bench.py", "test_controller.py", "benchmark.ipynb", "test_randomize.py", "test_cli.py",
+                 "test_models.py", "tutorial.ipynb")
+
+
+def pytest_unconfigure(config):
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # the process that made the session's grasp folder
+        shutil.rmtree(os.environ["MJX_REGRASP_GRASP_CACHE"], ignore_errors=True)
 
 
 def pytest_collection_modifyitems(config, items):

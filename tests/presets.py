@@ -68,6 +68,23 @@ BRANCH_MEAN_ATOL = 0.15
 CHUNK_RTOL_OTHER = 0.1  # explore_phi_gain: finite differences of a noisy objective
 
 
+def mj_held_rollout(scene, cycles, fixed_cycles=None):
+    """C MuJoCo's reference of scene.open_loop at scene.held_targets: the grasp's servo
+    targets (MjData's own after mj_reset) for `cycles` control cycles, the fixture's weld on
+    for the first `fixed_cycles` (all by default). The final MjData."""
+    import mujoco
+
+    from mjx_regrasp.world import scene as scene_mod
+
+    d = scene_mod.mj_reset(scene)
+    fixed_cycles = cycles if fixed_cycles is None else fixed_cycles
+    for t in range(cycles):
+        d.eq_active[scene.index.hold_weld] = int(t < fixed_cycles)
+        for _ in range(scene.cfg.sim.substeps):
+            mujoco.mj_step(scene.mj_model, d)
+    return d
+
+
 def assert_equivalent(got, ref):
     """Same episodes; flags and counts equal, values within the float32 tolerances above.
     Every column is checked and every mismatch reported at once."""

@@ -123,6 +123,10 @@ class Layout(NamedTuple):
                                                  for dtype, a, b, shape in self.slots])
 
 
+def _without_qpos_log(cfg: Config) -> Config:
+    return dataclasses.replace(cfg, episode=dataclasses.replace(cfg.episode, log_qpos=False))
+
+
 # episodes per controller call: the one program shape, whatever the batch (an episode's values
 # depend on neither its batch-mates nor the batch size). 64, the CPU sweeps' chunk: XLA's CPU
 # runtime costs about 2 ms a call whatever its size, so smaller blocks cost a sweep dearly
@@ -141,9 +145,13 @@ class BatchDriver:
         self.scenes = list(scenes)
         self.nthread = max(1, nthread or os.cpu_count() or 1)
         self.block = block
+        # episode.log_qpos: the logged qpos is read from the host's MjData, so the program is
+        # the one without it (a re-run of an episode with its qpos log compiles nothing new)
+        self.log_qpos = ep.cfg.episode.log_qpos
+        prog = Episode(ep.scene, _without_qpos_log(ep.cfg)) if self.log_qpos else ep
         opts = compiler_options(ep.cfg.sim)
-        self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(ep, v, e, p, c)), compiler_options=opts)
-        cycle = jax.vmap(lambda s, v, pending, p, first: _cycle(ep, s, v, pending, p, first),
+        self._init = jax.jit(jax.vmap(lambda v, e, p, c: _init(prog, v, e, p, c)), compiler_options=opts)
+        cycle = jax.vmap(lambda s, v, pending, p, first: _cycle(prog, s, v, pending, p, first),
                          in_axes=(0, 0, 0, 0, None))
 
         def packed(carry, v, p, first):
@@ -237,7 +245,9 @@ class BatchDriver:
                     carries[b], row, zs[b] = self._cycle(carries[b], v, p, later)
                     clock("dispatch")
                     if with_log and t % ep.log_every == ep.log_every - 1:
-                        log[b].append(row)
+                        # the state the program scored, as it read it (float32 without x64)
+                        qpos = v.qpos.astype(jax.dtypes.canonicalize_dtype(v.qpos.dtype))
+                        log[b].append(row._replace(qpos=qpos) if self.log_qpos else row)
         jax.block_until_ready(zs)
         clock("targets")
         s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *map(self.final_state, carries))

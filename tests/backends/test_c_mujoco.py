@@ -1,7 +1,8 @@
 """The same controller functions driving C MuJoCo (mujoco.mj_step) in a sequential loop:
 the multi-cycle regrasping beyond the paper. The MJX backends' episodes are held to this
-driver's in tests/backends/test_sweep_backends.py."""
+driver's in tests/backends/test_sweep_backends.py and test_warp.py."""
 
+import jax
 import numpy as np
 import pytest
 from presets import POSITION_BOUND_M, TINY
@@ -68,3 +69,34 @@ def test_blocks_take_turns_and_each_episode_gets_its_own_values():
         alone, _ = driver.run(np.array([e]), one, [0])
         for k, v in metrics(alone, cfg).items():
             np.testing.assert_array_equal(v[0], m[k][e], err_msg=f"episode {e}: {k}")
+
+
+def test_a_qpos_log_is_read_from_the_host_and_compiles_nothing_new(sweep_reference):
+    """episode.log_qpos on C MuJoCo: the loop program is the one without it, so the persistent
+    compile cache serves it (no cache miss; the first run, the tests' reference sweep's own
+    program, is served too once that sweep has run), the episode is the same, and each logged
+    row's qpos is the state that row scored: the last one the final state, as the program read
+    it (float32)."""
+    base = [*TINY, "sim.impl=mujoco", "episode.seed=1"]  # the reference sweep's seed: its program
+    cfg = load_config(overrides=base)
+    sc = scene_mod.make_scene(cfg)
+    p = params_mod.from_config(cfg)
+    plain, _ = c_mujoco.run_episode(Episode(sc, cfg), 0, p)
+    misses = []
+
+    def count(event, **_):
+        misses.append(event == "/jax/compilation_cache/cache_misses")
+
+    cfg_q = load_config(overrides=[*base, "episode.log_qpos=true"])
+    ep_q = Episode(sc, cfg_q)
+    jax.monitoring.register_event_listener(count)
+    try:
+        final, log = c_mujoco.run_episode(ep_q, 0, p)
+    finally:
+        jax.monitoring.unregister_event_listener(count)
+    assert misses and not any(misses)  # events were seen, none a miss
+    assert log.qpos.shape == (ep_q.n_logs, sc.mj_model.nq) and log.qpos.dtype == np.float32
+    np.testing.assert_array_equal(log.qpos[-1], np.asarray(final.data.qpos))
+    assert np.abs(np.diff(log.qpos, axis=0)).max() > 0
+    for k, v in metrics(plain, cfg).items():
+        np.testing.assert_array_equal(v, metrics(final, cfg_q)[k], err_msg=k)

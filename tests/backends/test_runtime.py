@@ -68,7 +68,7 @@ def test_the_persistent_cache_keeps_the_grasp_ik(tmp_path):
             "from mjx_regrasp.world import scene; "
             "xla.enable_compilation_cache(); "
             "scene.grasp_for(config.load_config(overrides=['sim.impl=mujoco']), None)")
-    env = {**os.environ, "MJX_REGRASP_JAX_CACHE": str(tmp_path / "cache")}
+    env = {**os.environ, "MJX_REGRASP_JAX_CACHE": str(tmp_path / "cache"), "MJX_REGRASP_GRASP_CACHE": "off"}
     subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
     names = os.listdir(tmp_path / "cache")
     for program in ("jit__solve_batch", "jit__tips_batch", "jit__set_closure"):

@@ -1,7 +1,7 @@
-"""The sweep on each MJX backend against the C MuJoCo reference sweep (conftest's
-sweep_reference): MJX-JAX with batched model fields in one compile over a 2-device mesh,
-and MJX-Warp, episode by episode. The store's own behaviour (resume, chunks, processes) is
-tests/test_sweep.py, on C MuJoCo."""
+"""The sweep on MJX-JAX against the C MuJoCo reference sweep (conftest's sweep_reference):
+batched model fields in one compile over a 2-device mesh, episode by episode. MJX-Warp's is
+tests/backends/test_warp.py; the store's own behaviour (resume, chunks, processes) is
+tests/study/test_sweep.py, on C MuJoCo."""
 
 import json
 import os
@@ -14,11 +14,9 @@ import pytest
 import tomli_w
 from presets import TINY_BASE, assert_equivalent, tiny_spec
 
-from mjx_regrasp.study import sweep
-
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
-KP_POS = 0.8  # one of the reference sweep's two gains
+KP_POS = 0.8  # one of the reference sweep's two gains (tests/backends/test_warp.py runs the same point)
 
 
 def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
@@ -53,19 +51,3 @@ def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_
     lane = lambda r, eta, c: got.loc[(radius == r) & (got["explore.eta"] == eta), c].to_numpy()  # noqa: E731
     assert not np.array_equal(lane(0.025, 5e-5, "force_error_rms_n"), lane(0.026, 5e-5, "force_error_rms_n"))
     assert not np.array_equal(lane(0.025, 5e-5, "explore_phi_gain_0"), lane(0.025, 1e-3, "explore_phi_gain_0"))
-
-
-def test_warp_gives_the_same_episodes(tmp_path, sweep_reference, warp_scene):
-    """The same sweep (one of its two points) on MJX-Warp equals the C MuJoCo reference (sim.impl = "mujoco":
-    float64 physics on a thread pool, the same batched controller) episode by episode within
-    the float32 tolerances (presets.CHUNK_ATOL; measured on the smoke sweep: C MuJoCo vs MJX-JAX
-    within 6e-4 rad of rotation, 2e-4 rad of orientation error, 1e-3 N of force RMS). MJX-JAX
-    is held to the same reference by the test above (batched model fields, 2-device mesh).
-    `warp_scene` skips without warp-lang (CI, MJX_REGRASP_REQUIRE_WARP=1: fails)."""
-    ref, _ = sweep_reference
-    ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)
-    out = tmp_path / "store"
-    sweep.run_sweep(tiny_spec(base=TINY_BASE | {"sim": {"impl": "warp"}},
-                              grid=[{"key": "controller.kp_pos", "values": [KP_POS]}]), out, progress=False)
-    got = pd.read_parquet(out / "episodes.parquet")
-    assert_equivalent(got.assign(point=ref["point"]), ref)

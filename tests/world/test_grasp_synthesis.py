@@ -16,6 +16,12 @@ from mjx_regrasp.world import grasp_synthesis, scene
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
 
+
+@pytest.fixture(autouse=True)
+def searched(monkeypatch):
+    """Every grasp here is searched for, not read from the session's grasp folder (conftest)."""
+    monkeypatch.setenv("MJX_REGRASP_GRASP_CACHE", "off")
+
 IK_TOL_M = 1e-4  # grasp.ik_tolerance_m's default
 ASPECT = {"sphere": (0.5, 0.5, 0.5), "ellipsoid": (0.4, 0.5, 0.425), "capsule": (0.35, 0.35, 0.5),
           "cylinder": (0.4, 0.4, 0.5), "egg": (0.38, 0.38, 0.5)}  # as sweeps/shapes.toml

@@ -1,6 +1,6 @@
-"""The simulated world (scene.py): the model in C MuJoCo and both MJX backends, the initial
-grasp and its link clearance, clear errors for bad model files, and MJX physics against C
-MuJoCo (float64 and float32 jax, warp) with named tolerances."""
+"""The simulated world (scene.py): the model in C MuJoCo and MJX-JAX, the initial grasp and
+its link clearance, clear errors for bad model files, and MJX-JAX physics against C MuJoCo
+(float64 and float32) with named tolerances. MJX-Warp's are tests/backends/test_warp.py."""
 
 import functools
 
@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
+from presets import mj_held_rollout
 
 from mjx_regrasp.config import FINGERS, ConfigError, load_config
 from mjx_regrasp.controller import kinematics
@@ -27,10 +28,6 @@ def test_loads_in_c_mujoco_and_mjx_jax(scene):
     assert len(kinematics.HAND_JOINTS) == 17
     assert isinstance(scene.model, mjx.Model)
     assert scene.model.nq == m.nq
-
-
-def test_loads_in_mjx_warp(warp_scene):
-    assert isinstance(warp_scene.model, mjx.Model)
 
 
 def test_collision_is_primitives_only_and_hand_touches_only_the_object(scene):
@@ -151,7 +148,7 @@ def test_missing_warp_gives_install_hint(monkeypatch):
         scene_mod.make_scene(load_config(overrides=["sim.impl=warp"]))
 
 
-CYCLES = 30  # 150 physics steps of 2 ms: the float64 and warp comparisons
+CYCLES = 30  # 150 physics steps of 2 ms: the float64 comparison
 # the float32 comparison and the hold tests: a tiny episode's cycles (presets.TINY), 10 of them
 # welded, on bench's batch (tests/study/test_bench.py): the program of bench's physics ceiling
 TINY_CYCLES, WELDED, BATCH = 110, 10, 2
@@ -170,23 +167,6 @@ QUAT_TOL_F32 = 5e-3  # the object's quaternion: its turn about the grasp axis is
 
 
 SENSOR_TOL_F32_N = 0.02  # after release; measured 3e-3 N
-
-
-QPOS_TOL_WARP = 2e-4  # warp float32: measured ~1e-5
-
-
-SENSOR_TOL_WARP_N = 5e-3
-
-
-def _mj_rollout(scene, cycles, fixed_cycles=None):
-    m = scene.mj_model
-    d = scene_mod.mj_reset(scene)
-    fixed_cycles = cycles if fixed_cycles is None else fixed_cycles
-    for t in range(cycles):
-        d.eq_active[scene.index.hold_weld] = int(t < fixed_cycles)
-        for _ in range(scene.cfg.sim.substeps):
-            mujoco.mj_step(m, d)
-    return d
 
 
 @functools.cache
@@ -210,7 +190,7 @@ def test_mjx_jax_matches_c_mujoco_in_float64(scene64):
         like = jax.eval_shape(mjx.forward, scene64.model, d0)  # the state's types after a step (int64 indices)
         d0 = jax.tree.map(lambda x, t: jnp.asarray(x, t.dtype), d0, like)
         d = jax.jit(functools.partial(scene_mod.open_loop, scene64))(d0, zs, fixed)
-        ref = _mj_rollout(scene64, CYCLES)
+        ref = mj_held_rollout(scene64, CYCLES)
         np.testing.assert_allclose(np.asarray(d.qpos), ref.qpos, atol=QPOS_TOL_X64)
         np.testing.assert_allclose(np.asarray(d.sensordata), ref.sensordata, atol=SENSOR_TOL_X64_N)
 
@@ -222,7 +202,7 @@ def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
     distributions, up to 1 N apart; the float64 test above checks that phase. Released, the
     forces are determined and float32 agrees to ~3e-3 N."""
     d = _run(scene, TINY_CYCLES, WELDED)
-    ref = _mj_rollout(scene, TINY_CYCLES, fixed_cycles=WELDED)
+    ref = mj_held_rollout(scene, TINY_CYCLES, fixed_cycles=WELDED)
     quat = scene.index.object_qpos[3:]
     rest = np.setdiff1d(np.arange(scene.mj_model.nq), quat)
     for lane in range(BATCH):
@@ -230,13 +210,6 @@ def test_mjx_jax_float32_stays_close_to_c_mujoco(scene):
         np.testing.assert_allclose(q[rest], ref.qpos[rest], atol=QPOS_TOL_F32)
         np.testing.assert_allclose(q[quat], ref.qpos[quat], atol=QUAT_TOL_F32)
         np.testing.assert_allclose(np.asarray(d.sensordata[lane]), ref.sensordata, atol=SENSOR_TOL_F32_N)
-
-
-def test_mjx_warp_matches_c_mujoco(warp_scene):
-    d = _run(warp_scene, CYCLES, CYCLES, batch=1)
-    ref = _mj_rollout(warp_scene, CYCLES)
-    np.testing.assert_allclose(np.asarray(d.qpos[0]), ref.qpos, atol=QPOS_TOL_WARP)
-    np.testing.assert_allclose(np.asarray(d.sensordata[0]), ref.sensordata, atol=SENSOR_TOL_WARP_N)
 
 
 def _object_world(scene, d):
