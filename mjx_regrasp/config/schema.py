@@ -355,7 +355,8 @@ class GaitConfig(Section):
 class EpisodeConfig(Section):
     _key = "episode"
     batch: int = _field(8, 1, 10_000_000)
-    seed: int = _field(0, 0, 2**31 - 1)
+    seed: int = _field(0, 0, 2**31 - 1, traced=True,
+                       doc="the episodes' keys fold it with their index; traced: any seed, one compiled program")
     log_every: int = _field(5, 1, 10_000, doc="log decimation, control cycles")
     log_qpos: bool = _field(False, doc="keep the physics state (qpos) in the log, for `mjx-regrasp replay`; "
                             "off: sweeps stay lean")

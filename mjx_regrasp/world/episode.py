@@ -34,7 +34,7 @@ from mjx_regrasp.world.sensors import SensorState, observe, true_contacts
 INIT_STREAM = 0x1A17  # fold_in tag of the sensing key for the reading that starts the controller
 
 
-def episode_key(seed: int, episode) -> jax.Array:
+def episode_key(seed, episode) -> jax.Array:
     return jax.random.fold_in(jax.random.PRNGKey(seed), episode)
 
 
@@ -128,7 +128,7 @@ class Episode:
 
     def init(self, d0, episode, params: Params, ctrl0: jax.Array | None = None) -> EpisodeState:
         """`ctrl0` (14,) overrides the scene's initial servo targets (a batched model's own grasp)."""
-        key, explore_key = jax.random.split(episode_key(self.cfg.episode.seed, episode))
+        key, explore_key = jax.random.split(episode_key(params.episode.seed, episode))
         sens = sensors_mod.init(self.scene, d0, key, params.noise)
         _, obs = observe(self.scene, sens, d0, jax.random.fold_in(key, INIT_STREAM), params.noise, jnp.asarray(0))
         p0, q0 = scene_mod.object_pose_palm(self.scene, d0)

@@ -1,7 +1,8 @@
 """Every traced number of an episode as one pytree of arrays: the controller's
 (`controller.params`) and the sensors' noise, derived from the config's traced fields.
 
-    p = params.from_config(cfg)          # Params(controller=..., explore=..., noise=..., estimator=..., gait=...)
+    p = params.from_config(cfg)          # Params(controller=..., explore=..., noise=..., estimator=..., gait=...,
+                                         #        episode=...)
     p.controller.kp_pos, p.explore.eta, p.noise.force_std_n
     p.control                            # what the controller sees: ControlParams
 """
@@ -13,7 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjx_regrasp.config import Config, NoiseConfig, sections, traced_fields
+from mjx_regrasp.config import Config, EpisodeConfig, NoiseConfig, sections, traced_fields
 from mjx_regrasp.controller.params import (
     ControllerParams,
     ControlParams,
@@ -25,6 +26,7 @@ from mjx_regrasp.controller.params import (
 )
 
 NoiseParams = section_type("NoiseParams", NoiseConfig)
+EpisodeParams = section_type("EpisodeParams", EpisodeConfig)  # the seed: the world's, never the controller's
 
 
 class Params(NamedTuple):
@@ -33,6 +35,7 @@ class Params(NamedTuple):
     noise: NoiseParams
     estimator: EstimatorParams
     gait: GaitParams
+    episode: EpisodeParams
 
     @property
     def control(self) -> ControlParams:
@@ -46,7 +49,7 @@ class Params(NamedTuple):
 
 
 _TYPES = {"controller": ControllerParams, "explore": ExploreParams, "noise": NoiseParams,
-          "estimator": EstimatorParams, "gait": GaitParams}
+          "estimator": EstimatorParams, "gait": GaitParams, "episode": EpisodeParams}
 
 
 def section_from_config(section) -> NamedTuple:

@@ -77,7 +77,7 @@ def test_a_qpos_log_is_read_from_the_host_and_compiles_nothing_new(sweep_referen
     program, is served too once that sweep has run), the episode is the same, and each logged
     row's qpos is the state that row scored: the last one the final state, as the program read
     it (float32)."""
-    base = [*TINY, "sim.impl=mujoco", "episode.seed=1"]  # the reference sweep's seed: its program
+    base = [*TINY, "sim.impl=mujoco"]
     cfg = load_config(overrides=base)
     sc = scene_mod.make_scene(cfg)
     p = params_mod.from_config(cfg)

@@ -17,26 +17,27 @@ pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full su
 
 
 def test_run_batch_reuses_its_program_for_traced_changes_with_the_same_results():
-    """A notebook changing a gain keeps the compiled program; the reused program computes
-    exactly what a fresh compile for that gain computes. On C MuJoCo, a notebook's default
-    on a CPU (runtime's cache does not depend on the backend; the MJX programs' reuse is
-    test_sweep's one-compile and resume tests)."""
+    """A notebook changing a gain, or the seed (a tune's iterations), keeps the compiled
+    program; the reused program computes exactly what a fresh compile for that gain or seed
+    computes. On C MuJoCo, a notebook's default on a CPU (runtime's cache does not depend on
+    the backend; the MJX programs' reuse is test_sweep's one-compile and resume tests)."""
     programs = {}
     tiny = TINY + ["sim.impl=mujoco"]  # the reference sweep's program (tests/conftest.py)
     m_a, _, _ = experiments.run_batch(load_config(overrides=tiny), 2, programs=programs)
-    soft = load_config(overrides=tiny + ["controller.kp_pos=0.4"])
-    m_b, _, _ = experiments.run_batch(soft, 2, programs=programs)
-    assert len(programs) == 1
-    m_fresh, _, _ = experiments.run_batch(soft, 2)
-    for k in m_b:
-        np.testing.assert_array_equal(m_b[k], m_fresh[k], err_msg=k)
-    assert not np.array_equal(m_a["orientation_error_max_rad"], m_b["orientation_error_max_rad"])
+    for change in ("controller.kp_pos=0.4", "episode.seed=5"):
+        other = load_config(overrides=[*tiny, change])
+        m_b, _, _ = experiments.run_batch(other, 2, programs=programs)
+        assert len(programs) == 1, change
+        m_fresh, _, _ = experiments.run_batch(other, 2)
+        for k in m_b:
+            np.testing.assert_array_equal(m_b[k], m_fresh[k], err_msg=f"{change}: {k}")
+        assert not np.array_equal(m_a["orientation_error_max_rad"], m_b["orientation_error_max_rad"]), change
 
 
 def test_program_key_changes_with_the_program_only():
-    """Reused programs must be the same program: traced values do not change the key; a
-    static key, a model variant (and its order), the seed, the batch shape, the log or the
-    device count do."""
+    """Reused programs must be the same program: traced values (the seed among them) do not
+    change the key; a static key, a model variant (and its order), the batch shape, the log or
+    the device count do."""
 
     def key(padded=2, n_dev=1, with_log=False, **kw):
         d = {"name": "t", "base": TINY_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
@@ -56,7 +57,7 @@ def test_program_key_changes_with_the_program_only():
     assert key(grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}]) != ref  # model variants
     assert key(grid=[{"key": "object.mass_kg", "values": [0.05, 0.04]}]) != key(
         grid=[{"key": "object.mass_kg", "values": [0.04, 0.05]}])  # their order (stack rows)
-    assert key(seed=3) != ref  # episode keys are folded from the seed inside the program
+    assert key(seed=3) == ref  # traced: the episodes' keys are folded from it inside the program
     assert key(padded=4) != ref and key(n_dev=2) != ref and key(with_log=True) != ref
 
 

@@ -136,8 +136,8 @@ def test_traced_fields_are_marked_in_the_config():
     from mjx_regrasp.config import is_traced, traced_keys
 
     keys = set(traced_keys())
-    assert {"controller.kp_pos", "noise.force_std_n", "explore.eta", "explore.objective"} <= keys
+    assert {"controller.kp_pos", "noise.force_std_n", "explore.eta", "explore.objective", "episode.seed"} <= keys
     for static in ("explore.max_cycles", "explore.estimator", "explore.filter", "gait.cycles", "sim.impl",
-                   "object.half_extents_m", "object.shape", "episode.seed"):
+                   "object.half_extents_m", "object.shape", "episode.log_every"):
         assert not is_traced(static), static
     assert all(is_traced(k) for k in keys) and not is_traced("nosuch.key")

@@ -19,7 +19,8 @@ pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full su
 def test_params_types_are_the_traced_fields_in_order():
     p = params_mod.from_config(config_from_dict({}))
     with_traced = {name: cls for name, cls in sections().items() if traced_fields(cls)}
-    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise", "estimator", "gait"}
+    assert set(with_traced) == set(params_mod.Params._fields) == {"controller", "explore", "noise", "estimator", "gait",
+                                                                   "episode"}
     for name, cls in with_traced.items():
         assert type(getattr(p, name))._fields == tuple(f.name for f in traced_fields(cls))
 
