@@ -12,19 +12,23 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_regrasp.config import ConfigError, SimConfig
 
+# several processes: the shortest compile kept (see enable_compilation_cache)
+MULTI_PROCESS_MIN_COMPILE_S = 2.0
+
 
 def enable_compilation_cache() -> None:
     """JAX's persistent cache (MJX_REGRASP_JAX_CACHE, default ~/.cache/mjx_regrasp/jax):
     a second run skips the slow CPU compiles. Every compile is kept: the grasp synthesis's IK
     programs (0.2-0.9 s each, about 3 s together on a 2-core CPU) fall under JAX's default
-    1 s threshold. Not in a run of several processes: there a process that loaded a cached
-    executable with collectives waited for ever in its first one (a two-process sweep on one
-    host, with a shared folder and with one folder a process alike), so each compiles afresh."""
-    if jax.process_count() > 1:
-        return
+    1 s threshold. In a run of several processes only programs of over MULTI_PROCESS_MIN_COMPILE_S
+    are kept: the episode programs, which run on each process's own devices; not the small
+    programs whose collectives span the processes (the sweep's gathers, compiled in well under
+    that), since a process that loaded a cached executable with such collectives waited for
+    ever in its first one (a two-process sweep on one host)."""
     path = os.environ.get("MJX_REGRASP_JAX_CACHE", str(Path.home() / ".cache" / "mjx_regrasp" / "jax"))
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    min_s = MULTI_PROCESS_MIN_COMPILE_S if jax.process_count() > 1 else 0.0
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", min_s)
 
 
 def init_distributed(coordinator: str, num_processes: int, process_id: int) -> None:
