@@ -37,11 +37,14 @@ FORCE_RMS_MAX_N = 0.2  # planned vs true normal force of the passive fingers
 TINY_C_BASE = merge_overrides(TINY_BASE, ["sim.impl=mujoco"])
 
 
+REFERENCE_KP_POS = 0.8  # one of the reference sweep's two gains: the point the MJX backends run again
+
+
 def tiny_spec(**kw):
     """The tests' reference sweep: TINY episodes on C MuJoCo, 2 kp_pos points x 3 episodes,
     chunks of 2 (`base=TINY_BASE` for MJX-JAX)."""
     d = {"name": "t", "base": TINY_C_BASE, "episodes_per_point": 3, "seed": 1, "chunk_size": 2,
-         "grid": [{"key": "controller.kp_pos", "values": [0.5, 0.8]}]}
+         "grid": [{"key": "controller.kp_pos", "values": [0.5, REFERENCE_KP_POS]}]}
     return parse_sweep(d | kw)
 
 

@@ -245,9 +245,9 @@ class BatchDriver:
                     carries[b], row, zs[b] = self._cycle(carries[b], v, p, later)
                     clock("dispatch")
                     if with_log and t % ep.log_every == ep.log_every - 1:
-                        # the state the program scored, as it read it (float32 without x64)
-                        qpos = v.qpos.astype(jax.dtypes.canonicalize_dtype(v.qpos.dtype))
-                        log[b].append(row._replace(qpos=qpos) if self.log_qpos else row)
+                        if self.log_qpos:  # the state the program scored, as it read it (float32 without x64)
+                            row = row._replace(qpos=v.qpos.astype(jax.dtypes.canonicalize_dtype(v.qpos.dtype)))
+                        log[b].append(row)
         jax.block_until_ready(zs)
         clock("targets")
         s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *map(self.final_state, carries))

@@ -12,11 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
-from presets import TINY_BASE, assert_equivalent, tiny_spec
+from presets import REFERENCE_KP_POS, TINY_BASE, assert_equivalent, tiny_spec
 
 pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full suite only
-
-KP_POS = 0.8  # one of the reference sweep's two gains (tests/backends/test_warp.py runs the same point)
 
 
 def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_c_mujoco(tmp_path, sweep_reference):
@@ -30,8 +28,8 @@ def test_batched_model_fields_share_one_compile_over_two_devices_and_agree_with_
     (identical inputs in one vmap would give identical lanes). One test for both, since each
     costs an MJX-JAX compile of about a minute on 2 cores."""
     ref, _ = sweep_reference
-    ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)  # the reference's point at this gain
-    grid = [{"key": "controller.kp_pos", "values": [KP_POS]},
+    ref = ref[ref["controller.kp_pos"] == REFERENCE_KP_POS].reset_index(drop=True)  # the reference's point at this gain
+    grid = [{"key": "controller.kp_pos", "values": [REFERENCE_KP_POS]},
             {"key": "object.half_extents_m", "values": [[0.025] * 3, [0.026] * 3]},
             {"key": "explore.eta", "values": [5e-5, 1e-3]}]
     f = tmp_path / "s.toml"

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from mujoco import mjx
-from presets import TINY_BASE, assert_equivalent, mj_held_rollout, tiny_spec
+from presets import REFERENCE_KP_POS, TINY_BASE, assert_equivalent, mj_held_rollout, tiny_spec
 
 from mjx_regrasp.study import sweep
 from mjx_regrasp.world import scene as scene_mod
@@ -17,7 +17,6 @@ pytestmark = pytest.mark.slow  # MuJoCo scenes and episode programs: the full su
 CYCLES = 30  # 150 physics steps of 2 ms, welded throughout
 QPOS_TOL = 2e-4  # warp float32: measured ~1e-5
 SENSOR_TOL_N = 5e-3
-KP_POS = 0.8  # one of the reference sweep's two gains
 
 
 def test_loads_in_mjx_warp(warp_scene):
@@ -40,9 +39,9 @@ def test_warp_gives_the_same_episodes(tmp_path, sweep_reference, warp_scene):
     is held to the same reference by tests/backends/test_sweep_backends.py (batched model
     fields, 2-device mesh)."""
     ref, _ = sweep_reference
-    ref = ref[ref["controller.kp_pos"] == KP_POS].reset_index(drop=True)
+    ref = ref[ref["controller.kp_pos"] == REFERENCE_KP_POS].reset_index(drop=True)
     out = tmp_path / "store"
     sweep.run_sweep(tiny_spec(base=TINY_BASE | {"sim": {"impl": "warp"}},
-                              grid=[{"key": "controller.kp_pos", "values": [KP_POS]}]), out, progress=False)
+                              grid=[{"key": "controller.kp_pos", "values": [REFERENCE_KP_POS]}]), out, progress=False)
     got = pd.read_parquet(out / "episodes.parquet")
     assert_equivalent(got.assign(point=ref["point"]), ref)

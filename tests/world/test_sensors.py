@@ -196,7 +196,6 @@ def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state, observe_step):
     0, 4, 7, 10, ... (t * 0.01 s * 30 crosses an integer) and delivered 3 cycles later;
     between deliveries the observation repeats the last frame. The latency is traced: 0, 3 and
     the longest run one compiled program, and the delivered frames are the same, shifted."""
-    step = observe_step
     captured = [t for t in range(20) if t == 0 or np.floor(t * 0.3 + 1e-6) > np.floor((t - 1) * 0.3 + 1e-6)]
     seen = {}
     for late in (0, 3, MAX_VISION_LATENCY_CYCLES):
@@ -205,7 +204,7 @@ def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state, observe_step):
         s = sensors.init(scene, mjx_state, jax.random.PRNGKey(0), noise)
         fresh, pos = [], []
         for t in range(20):
-            s, o = step(s, jax.random.PRNGKey(t), jnp.asarray(t), noise)
+            s, o = observe_step(s, jax.random.PRNGKey(t), jnp.asarray(t), noise)
             fresh.append(bool(o.vision_fresh))
             pos.append(np.asarray(o.object_pos_m))
         assert [t for t in range(20) if fresh[t]] == [t + late for t in captured if t + late < 20]
@@ -214,9 +213,9 @@ def test_vision_arrives_at_its_rate_and_latency(scene, mjx_state, observe_step):
                 np.testing.assert_array_equal(pos[t], pos[t - 1])
         seen[late] = pos
         if late == 0:
-            compiled = step._cache_size()  # the first latency's programs
+            compiled = observe_step._cache_size()  # the first latency's programs
     np.testing.assert_array_equal(seen[3][3:], seen[0][:-3])  # the same frames, 3 cycles later
-    assert step._cache_size() == compiled  # other latencies: no new compile
+    assert observe_step._cache_size() == compiled  # other latencies: no new compile
 
 
 def test_noise_has_configured_mean_and_sigma(scene, mjx_state, observe_fn):
