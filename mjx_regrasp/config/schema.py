@@ -242,7 +242,8 @@ class ControllerConfig(Section):
                                   doc="grasp-scale length L for G's torque rows and phi_m")
     force_plan: str = _field("centroid", choices=("centroid", "friction"),
                              doc="three-finger sets: the paper's centroid plan, or the internal forces "
-                                 "furthest inside the friction cones (force_planner.friction_plan)")
+                                 "furthest inside the friction cones (force_planner.friction_plan); grasp "
+                                 "synthesis checks closure with the same plan")
     friction_plan_min_share: float = _field(0.2, 0.0, 1.0, traced=True,
                                             doc="friction plan: least share of the mean force a passive finger keeps")
     friction_plan_sharpness: float = _field(200.0, 1.0, 1e4, traced=True,

@@ -9,7 +9,8 @@ A grasp is four contact directions in the grasp plane (azimuths about the palm y
 Every candidate must satisfy, at the touching configuration:
 
   closure   every three-finger passive set can hold the object with the force planner's
-            forces (towards the set's contact centroid) inside `grasp.cone_fraction` of the
+            forces (the plan the controller makes, controller.force_plan: towards the set's
+            contact centroid, or its friction plan) inside `grasp.cone_fraction` of the
             friction cone's half angle atan(object.friction), and its grasp matrix is far
             from singular (sigma_min >= grasp.min_sigma). Translation-invariant: checked
             once per azimuth pattern.
@@ -155,7 +156,9 @@ def set_closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> tuple[n
     """Per three-finger set (set i: all but finger i, FINGERS order): the worst of the force
     planner's forces (its own plan, as the controller makes it) by angle from the inward
     normal, as a fraction of the cone half angle; and the set's sigma_min."""
-    cosang, sig = _set_closure(jnp.asarray(points), jnp.asarray(normals), cfg.controller.char_length_m)
+    c = cfg.controller
+    cosang, sig = _set_closure(jnp.asarray(points), jnp.asarray(normals), c.char_length_m, c.friction_plan_min_share,
+                               c.friction_plan_sharpness, c.force_plan == "friction")
     worst = np.arccos(np.clip(np.asarray(cosang, np.float64), -1.0, 1.0)).max(axis=1)
     return worst / math.atan(cfg.object.friction), np.asarray(sig)
 
@@ -167,12 +170,14 @@ def closure(cfg: Config, points: np.ndarray, normals: np.ndarray) -> dict:
     return {"cone_fraction": float(fraction.max()), "sigma_min": float(np.min(sig))}
 
 
-@jax.jit
-def _set_closure(points, normals, char_length_m):
+@functools.partial(jax.jit, static_argnums=5)
+def _set_closure(points, normals, char_length_m, min_share, sharpness, friction: bool):
     """Per set (one finger left out): the cosine of each passive force's angle from the inward
-    normal (the left-out finger's entry is 1), and the set's sigma_min."""
+    normal (the left-out finger's entry is 1), and the set's sigma_min. `friction`: the
+    controller's friction plan (controller.force_plan), else the centroid plan."""
     def one(passive):
-        plan = force_planner.plan(points, -normals, passive, 1.0, 0.0)
+        plan = (force_planner.friction_plan(points, -normals, passive, 1.0, 0.0, min_share, sharpness) if friction
+                else force_planner.plan(points, -normals, passive, 1.0, 0.0))
         cosang = jnp.einsum("fi,fi->f", plan.direction, -normals)
         return jnp.where(passive, cosang, 1.0), grasp_quality.sigma_min(points, passive, char_length_m)
 

@@ -264,13 +264,17 @@ def _grasp_cached(cfg: Config, path: Path | None) -> grasp_synthesis.Grasp | gra
 
 def grasp_for(cfg: Config, path: Path | None = None) -> grasp_synthesis.Grasp:
     """The initial grasp of cfg's object (grasp synthesis). It depends on the object, the
-    grasp settings, the model file, the grasp-matrix length scale and whether the gait
-    returns the fingers (the carry preference) alone, and is
-    deterministic: computed once per process for each (a frozen Config is its own key) and
-    kept on disk for later runs of the same code (grasp_cache).
+    grasp settings, the model file, the grasp-matrix length scale, the force plan the
+    closure is checked with and whether the gait returns the fingers (the carry preference)
+    alone, and is deterministic: computed once per process for each (a frozen Config is its
+    own key) and kept on disk for later runs of the same code (grasp_cache).
     Raises grasp_synthesis.GraspError."""
+    c = cfg.controller
+    plan = {"force_plan": c.force_plan} | ({"friction_plan_min_share": c.friction_plan_min_share,
+                                            "friction_plan_sharpness": c.friction_plan_sharpness}
+                                           if c.force_plan == "friction" else {})
     key = Config(object=cfg.object, grasp=cfg.grasp,
-                 controller=dataclasses.replace(Config().controller, char_length_m=cfg.controller.char_length_m),
+                 controller=dataclasses.replace(Config().controller, char_length_m=c.char_length_m, **plan),
                  gait=dataclasses.replace(Config().gait, reposition=cfg.gait.reposition))
     result = _grasp_cached(key, None if path is None else Path(path))
     if isinstance(result, grasp_synthesis.GraspError):

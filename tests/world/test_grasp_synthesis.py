@@ -152,6 +152,34 @@ def test_an_impossible_closure_names_the_cone():
         scene.make_scene(_cfg("sphere", 0.05, "object.friction=0.1"))
 
 
+def _worst_set_angle_rad(g, cfg, make_plan) -> float:
+    """Over every three-finger set, the largest angle of a planned force from its inward normal."""
+    worst = 0.0
+    for left_out in range(len(FINGERS)):
+        passive = jnp.arange(len(FINGERS)) != left_out
+        plan = make_plan(jnp.asarray(g.contacts_palm_m), jnp.asarray(-g.normals_palm), passive)
+        for i in np.flatnonzero(np.asarray(passive)):
+            worst = max(worst, math.acos(float(np.clip(np.asarray(plan.direction[i]) @ -g.normals_palm[i], -1, 1))))
+    return worst
+
+
+def test_closure_is_checked_with_the_force_plan_the_controller_makes():
+    """A 5 cm egg at friction 0.5: the centroid plan leans too far off the normals for every
+    pattern (refused), the friction plan (controller.force_plan) does not, so with it the
+    synthesis finds a grasp, whose friction-plan forces lie inside the cone fraction while
+    the centroid plan's would not (checked here by the planner itself)."""
+    with pytest.raises(grasp_synthesis.GraspError, match="no contact pattern holds"):
+        scene.grasp_for(_cfg("egg", 0.05, "object.friction=0.5"))
+    cfg = _cfg("egg", 0.05, "object.friction=0.5", "controller.force_plan=friction")
+    g, c = scene.grasp_for(cfg), cfg.controller
+    limit = cfg.grasp.cone_fraction * math.atan(cfg.object.friction)
+    friction = _worst_set_angle_rad(g, cfg, lambda pts, nrm, passive: force_planner.friction_plan(
+        pts, nrm, passive, 1.0, 0.1, c.friction_plan_min_share, c.friction_plan_sharpness))
+    centroid = _worst_set_angle_rad(g, cfg, lambda pts, nrm, passive: force_planner.plan(pts, nrm, passive, 1.0, 0.1))
+    assert friction <= limit + 1e-6 < centroid, (math.degrees(friction), math.degrees(limit), math.degrees(centroid))
+    assert g.margins["cone_fraction"] == pytest.approx(friction / math.atan(cfg.object.friction), abs=1e-5)
+
+
 def test_turns_are_found_for_elongated_objects():
     """A capsule across the grasp plane: the synthesis may turn it about the palm's y axis."""
     g = scene.grasp_for(_cfg("capsule", 0.05))
