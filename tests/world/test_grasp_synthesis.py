@@ -36,9 +36,10 @@ def _cfg(shape, size_m, *extra):
     return load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}", *extra])
 
 
-# and a slippery object: the 5 cm sphere at friction 0.5 (found in the second pass of patterns)
+# and slippery objects: the 5 cm sphere at friction 0.5 and 0.45 (found in the second pass of
+# patterns; at 0.45 only by its spreads and offsets between the first pass's)
 CASES = [*((shape, size_m, 1.0) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06, 1.0),
-         ("sphere", 0.05, 0.5)]
+         ("sphere", 0.05, 0.5), ("sphere", 0.05, 0.45)]
 
 
 @pytest.mark.parametrize("shape, size_m, friction", CASES)
