@@ -69,8 +69,9 @@ OFFSETS_RAD = tuple(math.radians(a) for a in (0, 10, -10, 20, -20))
 # contacts on a circle tilted out of the grasp plane (towards +y: the palm); a large object
 # is held ahead of its equator
 ELEVATIONS_RAD = tuple(math.radians(a) for a in (0, 15, 25, 35, -15))
-# a second pass, only where none of the first holds: wider and narrower crosses, the spreads
-# and offsets between the first pass's too, turned further and tilted less (a slippery
+# a second pass, after every first-pass pattern (where none of them holds, or in the carry
+# preference's search): wider and narrower crosses, the spreads and offsets between the first
+# pass's too, turned further and tilted less (a slippery
 # object's forces must lie closer to its normals: the 5 cm sphere at friction 0.6 finds its
 # grasp here at spread 80 deg and offset -10 deg, at 0.45-0.5 at spread 90 deg and offset
 # -20 deg tilted 8 deg, at 0.43 at spread 90 deg and offset -30 deg)
