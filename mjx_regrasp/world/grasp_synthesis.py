@@ -71,10 +71,10 @@ OFFSETS_RAD = tuple(math.radians(a) for a in (0, 10, -10, 20, -20))
 ELEVATIONS_RAD = tuple(math.radians(a) for a in (0, 15, 25, 35, -15))
 # a second pass, after every first-pass pattern (where none of them holds, or in the carry
 # preference's search): wider and narrower crosses, the spreads and offsets between the first
-# pass's too, turned further and tilted less (a slippery
-# object's forces must lie closer to its normals: the 5 cm sphere at friction 0.6 finds its
-# grasp here at spread 80 deg and offset -10 deg, at 0.45-0.5 at spread 90 deg and offset
-# -20 deg tilted 8 deg, at 0.43 at spread 90 deg and offset -30 deg)
+# pass's too, turned further and tilted less (a slippery object's forces must lie closer to
+# its normals: the 5 cm sphere at friction 0.6 finds its grasp here at spread 80 deg and
+# offset -10 deg, at 0.45-0.5 at spread 90 deg and offset -20 deg tilted 8 deg, at 0.43 at
+# spread 90 deg and offset -30 deg)
 MORE_SPREADS_RAD = tuple(math.radians(a) for a in (95, 45, 80, 90, 100))
 MORE_OFFSETS_RAD = tuple(math.radians(a) for a in (30, -30, 5, -5, 15, -15))
 MORE_ELEVATIONS_RAD = tuple(math.radians(a) for a in (8, -8))
