@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from mjx_regrasp.config.io import config_from_dict, to_dict
-from mjx_regrasp.study import experiments, sweep, sweep_spec
+from mjx_regrasp.study import experiments
 from mjx_regrasp.world import grasp_synthesis, scene
 
 TARGET_EXTENT_M, TARGET_FRICTION = 0.06, 0.5  # issue 34's no-grasp target region
@@ -28,8 +28,7 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     df = pd.read_parquet(args.store / "episodes.parquet")
-    manifest, spec = experiments.store_spec(args.store)
-    cfgs = sweep.episode_configs(spec, [sweep_spec.point_config(spec, p) for p in manifest["points"]])
+    cfgs = experiments.store_episode_configs(args.store)
     if cfgs is None:
         raise SystemExit(f"{args.store}: its sweep draws no per-episode objects or tasks ([randomize])")
     t0, rows = time.perf_counter(), []

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from mjx_regrasp.config import FINGERS, GraspConfig
-from mjx_regrasp.study import experiments, sweep, sweep_spec
+from mjx_regrasp.study import experiments
 from mjx_regrasp.world import grasp_synthesis, scene
 
 MARGIN = GraspConfig().cone_fraction  # grasp synthesis's default closure margin
@@ -48,8 +48,7 @@ def main() -> None:
     ap.add_argument("--every", action="store_true", help="print every episode's fractions")
     args = ap.parse_args()
     df = pd.read_parquet(args.store / "episodes.parquet")
-    manifest, spec = experiments.store_spec(args.store)
-    cfgs = sweep.episode_configs(spec, [sweep_spec.point_config(spec, p) for p in manifest["points"]])
+    cfgs = experiments.store_episode_configs(args.store)
     if cfgs is None:
         raise SystemExit(f"{args.store}: its sweep draws no per-episode objects or tasks ([randomize])")
     rows = []

@@ -19,7 +19,7 @@ import pandas as pd
 
 from mjx_regrasp.backends import runtime
 from mjx_regrasp.config import Config, ConfigError, config_from_dict, to_dict
-from mjx_regrasp.study import figures, limits, stats, store
+from mjx_regrasp.study import figures, limits, stats, store, sweep
 from mjx_regrasp.study.sweep_spec import parse_sweep, point_config
 from mjx_regrasp.world import params as params_mod
 from mjx_regrasp.world import randomize, render
@@ -170,6 +170,13 @@ def store_spec(store_dir: Path):
     if not spec_doc["random"]["axes"]:
         spec_doc.pop("random")
     return manifest, parse_sweep(spec_doc)
+
+
+def store_episode_configs(store_dir: Path) -> dict[tuple[int, int], object] | None:
+    """Every episode's own config of a store whose sweep draws them ([randomize]), by (point,
+    episode), as the sweep drew them (sweep.episode_configs); None where it draws none."""
+    manifest, spec = store_spec(Path(store_dir))
+    return sweep.episode_configs(spec, [point_config(spec, p) for p in manifest["points"]])
 
 
 def check_store_episodes(store_dir: Path, picks: list[tuple[int, int]]) -> None:
