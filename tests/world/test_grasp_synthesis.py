@@ -36,6 +36,22 @@ def _cfg(shape, size_m, *extra):
     return load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}", f"object.half_extents_m={half}", *extra])
 
 
+def _planned_angles_rad(g, make_plan) -> list[tuple[int, float]]:
+    """Every three-finger set's planned forces on the grasp (`make_plan(points, inward normals,
+    passive)`): (finger, angle of its force from its inward normal) for each passive finger."""
+    out = []
+    for left_out in range(len(FINGERS)):
+        passive = jnp.arange(len(FINGERS)) != left_out
+        plan = make_plan(jnp.asarray(g.contacts_palm_m), jnp.asarray(-g.normals_palm), passive)
+        out += [(i, math.acos(float(np.clip(np.asarray(plan.direction[i]) @ -g.normals_palm[i], -1, 1))))
+                for i in np.flatnonzero(np.asarray(passive))]
+    return out
+
+
+def _centroid_plan(points, normals, passive):
+    return force_planner.plan(points, normals, passive, 1.0, 0.1)
+
+
 # and slippery objects: the 5 cm sphere at friction 0.5 and 0.45 (found in the second pass of
 # patterns; at 0.45 only by its spreads and offsets between the first pass's)
 CASES = [*((shape, size_m, 1.0) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06, 1.0),
@@ -70,12 +86,10 @@ def test_every_constraint_holds_on_the_synthesised_grasp(shape, size_m, friction
     assert pairs == {tuple(sorted((obj, t))) for t in tip_geoms}
     # closure: the controller's force planner, every three-finger set, inside the cone fraction
     half_angle = math.atan(cfg.object.friction)
+    for i, angle in _planned_angles_rad(g, _centroid_plan):
+        assert angle <= gc.cone_fraction * half_angle + 1e-9, (FINGERS[i], math.degrees(angle))
     for left_out in range(len(FINGERS)):
         passive = jnp.arange(len(FINGERS)) != left_out
-        plan = force_planner.plan(jnp.asarray(g.contacts_palm_m), jnp.asarray(-g.normals_palm), passive, 1.0, 0.1)
-        for i in np.flatnonzero(np.asarray(passive)):
-            angle = math.acos(float(np.clip(np.asarray(plan.direction[i]) @ -g.normals_palm[i], -1, 1)))
-            assert angle <= gc.cone_fraction * half_angle + 1e-9, (FINGERS[i], math.degrees(angle))
         sig = float(grasp_quality.sigma_min(jnp.asarray(g.contacts_palm_m), passive, cfg.controller.char_length_m))
         assert sig >= gc.min_sigma
     # the object sits where the grasp says, in the orientation it says
@@ -153,17 +167,6 @@ def test_an_impossible_closure_names_the_cone():
         scene.make_scene(_cfg("sphere", 0.05, "object.friction=0.1"))
 
 
-def _worst_set_angle_rad(g, cfg, make_plan) -> float:
-    """Over every three-finger set, the largest angle of a planned force from its inward normal."""
-    worst = 0.0
-    for left_out in range(len(FINGERS)):
-        passive = jnp.arange(len(FINGERS)) != left_out
-        plan = make_plan(jnp.asarray(g.contacts_palm_m), jnp.asarray(-g.normals_palm), passive)
-        for i in np.flatnonzero(np.asarray(passive)):
-            worst = max(worst, math.acos(float(np.clip(np.asarray(plan.direction[i]) @ -g.normals_palm[i], -1, 1))))
-    return worst
-
-
 def test_closure_is_checked_with_the_force_plan_the_controller_makes():
     """A 5 cm egg at friction 0.5: the centroid plan leans too far off the normals for every
     pattern (refused), the friction plan (controller.force_plan) does not, so with it the
@@ -174,9 +177,9 @@ def test_closure_is_checked_with_the_force_plan_the_controller_makes():
     cfg = _cfg("egg", 0.05, "object.friction=0.5", "controller.force_plan=friction")
     g, c = scene.grasp_for(cfg), cfg.controller
     limit = cfg.grasp.cone_fraction * math.atan(cfg.object.friction)
-    friction = _worst_set_angle_rad(g, cfg, lambda pts, nrm, passive: force_planner.friction_plan(
-        pts, nrm, passive, 1.0, 0.1, c.friction_plan_min_share, c.friction_plan_sharpness))
-    centroid = _worst_set_angle_rad(g, cfg, lambda pts, nrm, passive: force_planner.plan(pts, nrm, passive, 1.0, 0.1))
+    friction = max(a for _, a in _planned_angles_rad(g, lambda pts, nrm, passive: force_planner.friction_plan(
+        pts, nrm, passive, 1.0, 0.1, c.friction_plan_min_share, c.friction_plan_sharpness)))
+    centroid = max(a for _, a in _planned_angles_rad(g, _centroid_plan))
     assert friction <= limit + 1e-6 < centroid, (math.degrees(friction), math.degrees(limit), math.degrees(centroid))
     assert g.margins["cone_fraction"] == pytest.approx(friction / math.atan(cfg.object.friction), abs=1e-5)
 
