@@ -1,8 +1,10 @@
 """Where a C MuJoCo closed-loop control cycle goes, against C MuJoCo's own speed: the closed
 loop with its time by stage, the controller alone (its compiled cycle program on a fixed
 state, wall and CPU seconds a call), the loop's own physics alone (the servo targets the
-closed loop sent, stepped again by the same thread pool, cycle by cycle and episode by
-episode), and `mujoco.rollout`'s open loop (bench's mujoco_rollout: constant targets).
+closed loop sent, stepped again cycle by cycle: as the driver steps them, on `mujoco.batch`'s
+threads, and by a Python thread pool over one MjData an episode, where the GIL sits between
+the episodes' calls), and `mujoco.rollout`'s open loop (bench's mujoco_rollout: constant
+targets).
 
   .venv/bin/python tools/loop_split.py --batch 64 --set gait.max_visits=1 [--threads 1 2 4] [--out FILE.json]
 
@@ -66,8 +68,8 @@ def controller_alone(driver, scene, params, batch, calls):
     """(wall s, CPU s) a call of the cycle program on the reset state's views."""
     datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
     view = c_mujoco.MjView.stack_fields(c_mujoco.MjView.fields_of(datas))
-    p = jax.device_put(params)
-    carry, z = driver._start(view, np.arange(batch), p, np.stack([scene.ctrl0] * batch))
+    carry, z = driver._start(view, np.arange(batch), params, np.stack([scene.ctrl0] * batch))
+    p = driver.pack_params(params)
     later = np.asarray(False)
     for _ in range(10):  # warm
         carry, _, z = driver._cycle(carry, view, p, later)
@@ -79,25 +81,39 @@ def controller_alone(driver, scene, params, batch, calls):
     return (time.perf_counter() - t0) / calls, (cpu_s() - c0) / calls
 
 
-def physics_alone(scene, fixed_cycles, targets, nthread, episode_major=False):
-    """The targets (cycles, batch, 14) stepped on one MjData an episode, welded for the first
-    `fixed_cycles`: (wall s, CPU s, the MjData)."""
+def physics_alone(scene, fixed_cycles, targets, nthread):
+    """The targets (cycles, batch, 14) stepped as the driver steps them (`c_mujoco.Physics`:
+    mujoco.batch on `nthread` threads), welded for the first `fixed_cycles`: (wall s, CPU s,
+    the final qpos)."""
+    n_cycles, batch = targets.shape[:2]
+    datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
+    phys = c_mujoco.Physics([scene.mj_model] * batch, datas, [0] * batch, nthread, scene.index.actuators,
+                            scene.index.hold_weld)
+    idx = np.arange(batch)
+    t0, c0 = time.perf_counter(), cpu_s()
+    for t in range(n_cycles):
+        phys.step(idx, targets[t], int(t < fixed_cycles), scene.cfg.sim.substeps)
+    return time.perf_counter() - t0, cpu_s() - c0, phys.view(idx).qpos
+
+
+def physics_by_pool(scene, fixed_cycles, targets, nthread):
+    """The same targets on one MjData an episode, `mujoco.mj_step` from a Python thread pool
+    (the GIL between the per-episode calls): (wall s, CPU s, the final qpos), the same values."""
     m, act, weld, sub = scene.mj_model, scene.index.actuators, scene.index.hold_weld, scene.cfg.sim.substeps
     n_cycles, batch = targets.shape[:2]
     datas = [scene_mod.mj_reset(scene) for _ in range(batch)]
 
-    def steps(i, t):  # as the driver steps them
-        c_mujoco.step_episode(m, datas[i], targets[t, i], act, weld, int(t < fixed_cycles), sub)
+    def steps(i, t):
+        datas[i].ctrl[act] = targets[t, i]
+        datas[i].eq_active[weld] = int(t < fixed_cycles)
+        mujoco.mj_step(m, datas[i], nstep=sub)
 
     shares = np.array_split(np.arange(batch), nthread)
     t0, c0 = time.perf_counter(), cpu_s()
     with ThreadPoolExecutor(nthread) as pool:
-        if episode_major:  # each episode all its cycles at once: no barrier a cycle, its state warm in cache
-            list(pool.map(lambda ids: [steps(i, t) for i in ids for t in range(n_cycles)], shares))
-        else:  # as the loop does: every episode one cycle, then the next cycle
-            for t in range(n_cycles):
-                list(pool.map(lambda ids, t=t: [steps(i, t) for i in ids], shares))
-    return time.perf_counter() - t0, cpu_s() - c0, datas
+        for t in range(n_cycles):
+            list(pool.map(lambda ids, t=t: [steps(i, t) for i in ids], shares))
+    return time.perf_counter() - t0, cpu_s() - c0, np.stack([d.qpos for d in datas])
 
 
 def physics_by_rollout(scene, fixed_cycles, targets, nthread):
@@ -153,13 +169,14 @@ def main() -> None:
     fixed = ep.schedule.fixed
     phys = best_of(args.repeats, physics_alone, scene, fixed, targets, nthread)
     phys1 = best_of(args.repeats, physics_alone, scene, fixed, targets, 1)
-    warm = best_of(args.repeats, physics_alone, scene, fixed, targets, nthread, episode_major=True)
+    pool = best_of(args.repeats, physics_by_pool, scene, fixed, targets, nthread)
+    if not np.array_equal(phys[2], pool[2]):
+        raise SystemExit("the batch's physics and the per-episode MjData's differ")
     roll = bench.bench_mujoco_rollout(cfg, n, args.repeats)
     by_rollout = best_of(args.repeats, physics_by_rollout, scene, fixed, targets, nthread)
-    scaling = {k: {"physics_alone_steps_per_s": steps / best_of(args.repeats, physics_alone, scene, fixed, targets,
-                                                                k)[0],
-                   "by_rollout_steps_per_s": steps / best_of(args.repeats, physics_by_rollout, scene, fixed, targets,
-                                                             k)[0]}
+    scaling = {k: {f"{name}_steps_per_s": steps / best_of(args.repeats, run, scene, fixed, targets, k)[0]
+                   for name, run in (("physics_alone", physics_alone), ("by_pool", physics_by_pool),
+                                     ("by_rollout", physics_by_rollout))}
                for k in args.threads}
     cycles = ep.n_cycles
     wall, cpu, stages = loop
@@ -171,7 +188,7 @@ def main() -> None:
         "controller_alone_ms_per_call": 1e3 * ctrl[0], "controller_alone_cpu_ms_per_call": 1e3 * ctrl[1],
         "physics_alone_steps_per_s": steps / phys[0], "physics_alone_cpu_s": phys[1],
         "physics_alone_one_thread_steps_per_s": steps / phys1[0],
-        "physics_alone_episode_major_steps_per_s": steps / warm[0],
+        "physics_by_pool_steps_per_s": steps / pool[0],
         "mujoco_rollout_steps_per_s": roll["steps_per_s"],
         "physics_by_rollout_steps_per_s": steps / by_rollout[0], "physics_by_rollout_cpu_s": by_rollout[1],
         "by_threads": scaling,
@@ -190,16 +207,16 @@ def main() -> None:
           f"{doc['controller_alone_cpu_ms_per_call']:.2f} ms of CPU")
     for name, key in (("its physics alone", "physics_alone_steps_per_s"),
                       ("  on one thread", "physics_alone_one_thread_steps_per_s"),
-                      ("  episode by episode", "physics_alone_episode_major_steps_per_s"),
+                      ("  by a Python thread pool", "physics_by_pool_steps_per_s"),
                       ("  one rollout call a cycle", "physics_by_rollout_steps_per_s"),
                       ("mujoco.rollout open loop", "mujoco_rollout_steps_per_s")):
         print(f"  {name:27s} {doc[key]:10,.0f}  {doc[key] / r:6.1%}")
     print(f"  CPU bound (physics alone + controller alone CPU, over {nthread} cores) "
           f"{doc['cpu_bound_steps_per_s']:,.0f}  {doc['cpu_bound_steps_per_s'] / r:6.1%}")
     for k, v in scaling.items():
-        print(f"  {k:3d} threads: physics alone {v['physics_alone_steps_per_s']:10,.0f}  "
-              f"{v['physics_alone_steps_per_s'] / r:6.1%}; one rollout call a cycle "
-              f"{v['by_rollout_steps_per_s']:10,.0f}  {v['by_rollout_steps_per_s'] / r:6.1%}")
+        print(f"  {k:3d} threads: " + "; ".join(
+            f"{name} {v[f'{key}_steps_per_s']:10,.0f}  {v[f'{key}_steps_per_s'] / r:6.1%}"
+            for name, key in (("physics alone", "physics_alone"), ("pool", "by_pool"), ("rollout", "by_rollout"))))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(doc, f, indent=1)

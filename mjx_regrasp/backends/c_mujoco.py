@@ -1,12 +1,14 @@
 """The same episode (sensors, controller, scoring) driving C MuJoCo (`mujoco.mj_step`):
 `sim.impl = "mujoco"` for CPU users, and the cross-check of the MJX results.
 
-A batch of episodes keeps one MjData each; per control cycle the jitted, vmapped
-controller computes the servo targets of a block of episodes in one call, then a thread pool
-steps each episode's substeps in C (mj_step releases the GIL, so the threads run on all
-cores), then the next call scores the new states and computes the next targets. Blocks take
-turns: while one block's controller runs, the threads step the next block's physics. The
-controller sees the same Observations as under MJX: sensors read an `MjView` of each MjData.
+A batch of episodes lives in `mujoco.batch.Batch` (each episode its mjSTATE_INTEGRATION
+row, stepped by MuJoCo's own threads in C: the same values bit for bit as one MjData an
+episode under `mj_step`, without the GIL between episodes that capped a Python thread pool
+at 8 threads); per control cycle the jitted, vmapped controller computes the servo targets of
+a block of episodes in one call, then the batch steps their substeps, then the next call
+scores the new states and computes the next targets. Blocks take turns: while one block's
+controller runs, the threads step the next block's physics. The controller sees the same
+Observations as under MJX: sensors read an `MjView` of the batch's fields.
 
 The loop program fuses one cycle's finish (scoring the state the last targets led to) with
 the next cycle's control: one dispatch per cycle, the controller compiled once. Its first
@@ -23,13 +25,13 @@ import math
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco import batch as mj_batch
 
 from mjx_regrasp.backends.xla import compiler_options
 from mjx_regrasp.config import Config
@@ -158,11 +160,15 @@ class BatchDriver:
             # the barriers keep the packing out of the cycle's fusions: its values stay bit for
             # bit those of the unpacked program
             s, pending = jax.lax.optimization_barrier(self._layout.unpack(carry))
+            p = jax.lax.optimization_barrier(self._param_layout.unpack(p))
             s, row, pending, z = jax.lax.optimization_barrier(cycle(s, v, pending, p, first))
-            return self._layout.pack((s, pending)), row, z
+            self._row_layout = Layout.of(row)  # at trace time: what `unpack_row` reads on the host
+            return self._layout.pack((s, pending)), self._row_layout.pack(row), z
 
         self._cycle = jax.jit(packed, compiler_options=opts)
         self._layout: Layout | None = None  # of the carry (EpisodeState, pending Decision); one per Episode
+        self._param_layout: Layout | None = None  # of a block's Params
+        self._row_layout: Layout | None = None  # of a cycle's LogRow
         self._decision = None  # one episode's Decision shapes
         self._no_pending: dict[int, Decision] = {}  # batch size -> zero Decision placeholders
 
@@ -178,13 +184,25 @@ class BatchDriver:
             self._no_pending[n] = jax.tree.map(lambda x: np.zeros((n, *x.shape), x.dtype), self._decision)
         return self._no_pending[n]
 
+    def pack_params(self, params: Params) -> dict[str, jax.Array]:
+        """A block's Params as the loop program takes them, on the device: packed like the
+        carry (57 arrays a call cost a third of the dispatch)."""
+        if self._param_layout is None:
+            self._param_layout = Layout.of(params)
+        return jax.device_put(self._param_layout.pack(params, np))
+
+    def unpack_row(self, row: dict[str, jax.Array]):
+        """A cycle's LogRow on the host, from the loop program's packed one."""
+        return self._row_layout.unpack(jax.tree.map(np.asarray, row))
+
     def _start(self, view: MjView, episodes: np.ndarray, params: Params, ctrl0: np.ndarray):
-        """A block's packed carry after its first cycle, and its first targets."""
+        """A block's packed carry after its first cycle, and its first targets (`params`: the
+        block's, as they are)."""
         s = jax.tree.map(np.asarray, self._init(view, jnp.asarray(episodes), params, jnp.asarray(ctrl0)))
         carry = (s, self._placeholders(s, params))
         if self._layout is None:
             self._layout = Layout.of(carry)
-        carry, _, z = self._cycle(self._layout.pack(carry, np), view, params, np.asarray(True))
+        carry, _, z = self._cycle(self._layout.pack(carry, np), view, self.pack_params(params), np.asarray(True))
         return carry, z
 
     def final_state(self, carry) -> EpisodeState:
@@ -212,42 +230,36 @@ class BatchDriver:
         ctrl0 = np.stack([v.ctrl0 for v in variants])
         params = jax.tree.map(np.asarray, params)
         blocks = block_rows(n, self.block)
-        # on the device once, not converted from numpy at every call
-        block_params = [jax.device_put(jax.tree.map(lambda a, idx=idx: a[idx], params)) for idx in blocks]
-        block_fields = [MjView.fields_of([datas[i] for i in idx]) for idx in blocks]
+        block_params = [jax.tree.map(lambda a, idx=idx: a[idx], params) for idx in blocks]
+        physics = Physics(models, datas, rows, self.nthread, sc0.index.actuators, sc0.index.hold_weld)
 
         carries, zs = [], []
-        for idx, p, fields in zip(blocks, block_params, block_fields):
+        for idx, p in zip(blocks, block_params):
+            fields = MjView.fields_of([datas[i] for i in idx])
             carry, z = self._start(MjView.stack_fields(fields), episodes[idx], p, ctrl0[idx])
             carries.append(carry), zs.append(z)
+        # on the device once, not converted from numpy at every call
+        block_params = [self.pack_params(p) for p in block_params]
+        del datas
         later = np.asarray(False)
-        act, weld, substeps = sc0.index.actuators, sc0.index.hold_weld, sc0.cfg.sim.substeps
+        substeps = sc0.cfg.sim.substeps
         log: list[list] = [[] for _ in blocks]
         clock = _Clock(timings)
         # block by block: while the controller computes one block's next targets (dispatched,
         # not awaited), the threads step the next block's physics
-        shares = [np.array_split(ids, min(self.nthread, len(ids))) for ids in map(np.unique, blocks)]
-        with ThreadPoolExecutor(self.nthread) as pool:
-            for t in range(ep.n_cycles):
-                fixed = int(t < ep.schedule.fixed)
-                for b, p in enumerate(block_params):
-                    targets = np.asarray(zs[b])  # row k: episode blocks[b][k]
-                    clock("targets")
-
-                    def physics(ids, targets=targets, first=b * self.block, fixed=fixed):
-                        for i in ids:
-                            step_episode(models[i], datas[i], targets[i - first], act, weld, fixed, substeps)
-
-                    list(pool.map(physics, shares[b]))
-                    clock("physics")
-                    v = MjView.stack_fields(block_fields[b])
-                    clock("views")
-                    carries[b], row, zs[b] = self._cycle(carries[b], v, p, later)
-                    clock("dispatch")
-                    if with_log and t % ep.log_every == ep.log_every - 1:
-                        if self.log_qpos:  # the state the program scored, as it read it (float32 without x64)
-                            row = row._replace(qpos=v.qpos.astype(jax.dtypes.canonicalize_dtype(v.qpos.dtype)))
-                        log[b].append(row)
+        for t in range(ep.n_cycles):
+            fixed = int(t < ep.schedule.fixed)
+            for b, (idx, p) in enumerate(zip(blocks, block_params)):
+                targets = np.asarray(zs[b])  # row k: episode idx[k]
+                clock("targets")
+                physics.step(idx, targets, fixed, substeps)
+                clock("physics")
+                v = physics.view(idx)
+                clock("views")
+                carries[b], row, zs[b] = self._cycle(carries[b], v, p, later)
+                clock("dispatch")
+                if with_log and t % ep.log_every == ep.log_every - 1:
+                    log[b].append((row, v.qpos if self.log_qpos else None))
         jax.block_until_ready(zs)
         clock("targets")
         s = jax.tree.map(lambda *x: np.concatenate(x)[:n], *map(self.final_state, carries))
@@ -255,8 +267,17 @@ class BatchDriver:
             return s, None
         # on the host: one XLA stack of thousands of rows (a long run logged finely) took
         # minutes to compile
-        stacked = [jax.tree.map(lambda *x: np.stack(x, axis=1), *rows) for rows in log]
+        stacked = [jax.tree.map(lambda *x: np.stack(x, axis=1), *map(self._host_row, rows)) for rows in log]
         return s, jax.tree.map(lambda *x: np.concatenate(x)[:n], *stacked)
+
+    def _host_row(self, logged) -> Any:
+        """A logged cycle's LogRow on the host; with episode.log_qpos, its qpos the state the
+        program scored, as it read it (float32 without x64)."""
+        row, qpos = logged
+        row = self.unpack_row(row)
+        if qpos is None:
+            return row
+        return row._replace(qpos=qpos.astype(jax.dtypes.canonicalize_dtype(qpos.dtype)))
 
 
 # the stages of one control cycle of the loop, as `BatchDriver.run(timings=...)` counts them:
@@ -278,14 +299,75 @@ class _Clock:
             self.t = now
 
 
-def step_episode(m: mujoco.MjModel, d: mujoco.MjData, targets: np.ndarray, act, weld: int, fixed: int,
-                 substeps: int) -> None:
-    """One episode's physics for one control cycle: its servo targets on the actuators `act`,
-    the fixture's weld on (`fixed` 1) or off, then the substeps (mj_step releases the GIL, so
-    the driver's threads step episodes side by side)."""
-    d.ctrl[act] = targets
-    d.eq_active[weld] = fixed
-    mujoco.mj_step(m, d, nstep=substeps)
+class Physics:
+    """The episodes' C MuJoCo states, in one `mujoco.batch.Batch` per MjData layout (a mesh
+    object, the egg, lays out MjData unlike the primitive shapes), each episode stepped on
+    its own model (`models`: its variant's, or an edited copy). `datas`: each episode's
+    initial MjData; `rows`: its variant (episodes of one variant share a layout)."""
+
+    def __init__(self, models: Sequence[mujoco.MjModel], datas: Sequence[mujoco.MjData], rows: Sequence[int],
+                 nthread: int, act, weld: int):
+        self.act, self.weld = np.asarray(act), weld
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        group_of_row: dict[int, int] = {}
+        members: list[list[int]] = []
+        for i, r in enumerate(rows):
+            if r not in group_of_row:
+                group_of_row[r] = next((g for g, ids in enumerate(members) if same_layout(models[ids[0]], models[i])),
+                                       len(members))
+                if group_of_row[r] == len(members):
+                    members.append([])
+            members[group_of_row[r]].append(i)
+        self.group = np.zeros(len(rows), int)  # episode -> its batch
+        self.local = np.zeros(len(rows), int)  # episode -> its row in that batch
+        self.batches = []
+        for g, ids in enumerate(members):
+            b = mj_batch.Batch(models[ids[0]], len(ids), nthread)
+            b.set_models([models[i] for i in ids])
+            for j, i in enumerate(ids):
+                mujoco.mj_getState(models[i], datas[i], b.state[j], spec)
+            self.group[ids], self.local[ids] = g, np.arange(len(ids))
+            self.batches.append(b)
+        # bound once: derived fields are refreshed after every step of a simulation
+        self.fields = [{f: b.bind(f) for f in (*MjView._fields, "ctrl", "eq_active")} for b in self.batches]
+
+    def _parts(self, idx: np.ndarray):
+        """(batch, rows in it, positions in idx) for each batch that idx's episodes are in."""
+        g = self.group[idx]
+        return [(k, self.local[idx[g == k]], np.flatnonzero(g == k)) for k in np.unique(g)]
+
+    def step(self, idx: np.ndarray, targets: np.ndarray, fixed: int, substeps: int) -> None:
+        """One control cycle of the episodes `idx` (repeats, a block's padding, step once):
+        their servo targets (row k: episode idx[k]) on the actuators, the fixture's weld on
+        (`fixed` 1) or off, then the substeps."""
+        for k, local, pos in self._parts(idx):
+            f = self.fields[k]
+            f["ctrl"][local[:, None], self.act] = targets[pos]
+            f["eq_active"][local, self.weld] = fixed
+            self.batches[k].step(np.unique(local), nstep=substeps)
+
+    def view(self, idx: np.ndarray) -> MjView:
+        """The MjView of the episodes `idx`, in that order."""
+        parts = self._parts(idx)
+        if len(parts) == 1:
+            k, local, _ = parts[0]
+            return MjView(*(self.fields[k][f][local] for f in MjView._fields))
+        out = []
+        for f in MjView._fields:
+            x = np.empty((len(idx), *self.fields[parts[0][0]][f].shape[1:]), self.fields[parts[0][0]][f].dtype)
+            for k, local, pos in parts:
+                x[pos] = self.fields[k][f][local]
+            out.append(x)
+        return MjView(*out)
+
+
+def same_layout(a: mujoco.MjModel, b: mujoco.MjModel) -> bool:
+    """Whether b gives MjData a's layout (what one `mujoco.batch.Batch` of a can step)."""
+    try:
+        mj_batch.Batch(a, 1, 1).set_models([b])
+    except mujoco.FatalError:
+        return False
+    return True
 
 
 def block_rows(n: int, block: int) -> list[np.ndarray]:

@@ -3,6 +3,7 @@ the multi-cycle regrasping beyond the paper. The MJX backends' episodes are held
 driver's in tests/backends/test_sweep_backends.py and test_warp.py."""
 
 import jax
+import mujoco
 import numpy as np
 import pytest
 from presets import POSITION_BOUND_M, TINY
@@ -10,6 +11,7 @@ from presets import POSITION_BOUND_M, TINY
 from mjx_regrasp.backends import c_mujoco
 from mjx_regrasp.config import load_config
 from mjx_regrasp.world import params as params_mod
+from mjx_regrasp.world import randomize
 from mjx_regrasp.world import scene as scene_mod
 from mjx_regrasp.world.episode import Episode, metrics
 
@@ -100,3 +102,35 @@ def test_a_qpos_log_is_read_from_the_host_and_compiles_nothing_new(sweep_referen
     assert np.abs(np.diff(log.qpos, axis=0)).max() > 0
     for k, v in metrics(plain, cfg).items():
         np.testing.assert_array_equal(v, metrics(final, cfg_q)[k], err_msg=k)
+
+
+def test_the_batch_steps_every_layout_as_one_mjdata_an_episode_would():
+    """`Physics` (mujoco.batch): episodes of two MjData layouts (the egg's mesh against the
+    sphere), one of them on an edited model copy, stepped over welded and released cycles of
+    servo targets, read back in any order with repeats (a block's padding): bit for bit what
+    one MjData an episode under `mujoco.mj_step` gives."""
+    scenes = [scene_mod.make_scene(load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}"]))
+              for shape in ("sphere", "egg")]
+    rows = [0, 1, 0, 1, 1]
+    models = [scenes[r].mj_model for r in rows]
+    models[2] = randomize.apply_mj(models[2], (randomize.Axis("object.friction", 0.5, 0.5),), [0.5],
+                                   models[2].geom(scene_mod.OBJECT_GEOM).id, models[2].body(scene_mod.OBJECT_BODY).id)
+    sc = scenes[0]
+    act, weld, sub = sc.index.actuators, sc.index.hold_weld, sc.cfg.sim.substeps
+    datas = [scene_mod.mj_reset(scenes[r]) for r in rows]
+    physics = c_mujoco.Physics(models, [scene_mod.mj_reset(scenes[r]) for r in rows], rows, 2, act, weld)
+    assert len(physics.batches) == 2
+    rng = np.random.default_rng(0)
+    idx = np.array([4, 0, 2, 2, 1, 3])
+    for t in range(12):
+        fixed = int(t < 3)
+        targets = np.stack([scenes[r].ctrl0 for r in rows]) + 0.02 * rng.standard_normal((len(rows), len(act)))
+        physics.step(idx, targets[idx], fixed, sub)
+        for i, d in enumerate(datas):
+            d.ctrl[act], d.eq_active[weld] = targets[i], fixed
+            mujoco.mj_step(models[i], d, nstep=sub)
+        view = physics.view(idx)
+        for field in c_mujoco.MjView._fields:
+            expected = np.stack([getattr(datas[i], field) for i in idx])
+            np.testing.assert_array_equal(getattr(view, field), expected, err_msg=f"cycle {t}: {field}")
+    assert np.abs(view.qpos - np.stack([scene_mod.mj_reset(scenes[r]).qpos for r in np.asarray(rows)[idx]])).max() > 0
