@@ -20,7 +20,6 @@ import resource
 import time
 from concurrent.futures import ThreadPoolExecutor
 
-import jax
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
