@@ -69,15 +69,18 @@ OFFSETS_RAD = tuple(math.radians(a) for a in (0, 10, -10, 20, -20))
 # contacts on a circle tilted out of the grasp plane (towards +y: the palm); a large object
 # is held ahead of its equator
 ELEVATIONS_RAD = tuple(math.radians(a) for a in (0, 15, 25, 35, -15))
-# a second pass, after every first-pass pattern (where none of them holds, or in the carry
-# preference's search): wider and narrower crosses, the spreads and offsets between the first
-# pass's too, turned further and tilted less (a slippery object's forces must lie closer to
-# its normals: the 5 cm sphere at friction 0.6 finds its grasp here at spread 80 deg and
-# offset -10 deg, at 0.45-0.5 at spread 90 deg and offset -20 deg tilted 8 deg, at 0.43 at
-# spread 90 deg and offset -30 deg)
-MORE_SPREADS_RAD = tuple(math.radians(a) for a in (95, 45, 80, 90, 100))
-MORE_OFFSETS_RAD = tuple(math.radians(a) for a in (30, -30, 5, -5, 15, -15))
+# a second pass, after every first-pass pattern of an orientation (where none of them holds,
+# or in the carry preference's search): wider and narrower crosses, turned further and tilted
+# less (a slippery object's forces must lie closer to its normals)
+MORE_SPREADS_RAD = tuple(math.radians(a) for a in (95, 45))
+MORE_OFFSETS_RAD = tuple(math.radians(a) for a in (30, -30))
 MORE_ELEVATIONS_RAD = tuple(math.radians(a) for a in (8, -8))
+# a third pass, after both passes of every orientation, so that an object the first two
+# passes grasp keeps its grasp: the spreads and offsets between theirs (the 5 cm sphere at
+# friction 0.46 passes at spread 90 deg, 0.78 of its cone, but not at 85 or 95 deg, 0.89; at
+# 0.43 at spread 90 deg and offset -30 deg)
+FINER_SPREADS_RAD = tuple(math.radians(a) for a in (80, 90, 100))
+FINER_OFFSETS_RAD = tuple(math.radians(a) for a in (5, -5, 15, -15))
 # the centre grid about the seed, palm frame: x across the palm, y (negative: away from it),
 # z along the fingers; offsets from the seed, m (a larger object sits further out)
 GRID_M = (np.arange(-12, 13, 4) * 1e-3, np.arange(-36, 9, 4) * 1e-3, np.arange(-12, 21, 4) * 1e-3)
@@ -322,22 +325,26 @@ class _Candidates:
         self.quats = [np.asarray(g.object_quat_palm, float) / np.linalg.norm(g.object_quat_palm)] \
             if g.object_quat_palm else [turned(SEED_QUAT, t) for t in TURNS_RAD]
         if g.azimuth_rad:
-            self.patterns = [(np.asarray(g.azimuth_rad, float), 0.0)]
+            self.passes = [[(np.asarray(g.azimuth_rad, float), 0.0)]]
         else:
             def nearest_first(combos):
                 return sorted(combos, key=lambda c: (abs(c[0] - SEED_SPREAD_RAD) + abs(c[1]) + abs(c[2]), c))
 
+            elevations = ELEVATIONS_RAD + MORE_ELEVATIONS_RAD
             first = nearest_first(itertools.product(SPREADS_RAD, OFFSETS_RAD, ELEVATIONS_RAD))
-            wider = itertools.product(SPREADS_RAD + MORE_SPREADS_RAD, OFFSETS_RAD + MORE_OFFSETS_RAD,
-                                      ELEVATIONS_RAD + MORE_ELEVATIONS_RAD)
+            wider = itertools.product(SPREADS_RAD + MORE_SPREADS_RAD, OFFSETS_RAD + MORE_OFFSETS_RAD, elevations)
             second = nearest_first(set(wider) - set(first))
-            self.patterns = [(pattern(s, o), e) for s, o, e in first + second]
+            finer = itertools.product(SPREADS_RAD + MORE_SPREADS_RAD + FINER_SPREADS_RAD,
+                                      OFFSETS_RAD + MORE_OFFSETS_RAD + FINER_OFFSETS_RAD, elevations)
+            third = nearest_first(set(finer) - set(first) - set(second))
+            # per pass, every orientation in turn
+            self.passes = [[(pattern(s, o), e) for s, o, e in p] for p in (first + second, third)]
 
     def __iter__(self):
         g = self.cfg.grasp
         seen = np.empty((0, 2, len(FINGERS), 3))  # the yielded (points, normals), for the duplicate test
-        for q in self.quats:
-            for az, el in self.patterns:
+        for k, patterns in enumerate(self.passes):
+            for q, (az, el) in itertools.product(self.quats, patterns):
                 pts, nrm = contacts(self.cfg, az, q, el)
                 c = closure(self.cfg, pts, nrm)
                 pair = np.stack([pts, nrm])
@@ -346,7 +353,7 @@ class _Candidates:
                 same = bool(np.isclose(pair, seen, atol=1e-7).all(axis=(1, 2, 3)).any())
                 if c["cone_fraction"] <= g.cone_fraction and c["sigma_min"] >= g.min_sigma and not same:
                     seen = np.concatenate([seen, pair[None]])
-                    yield q, az, pts, nrm, {**c, "elevation_rad": el}
+                    yield q, az, pts, nrm, {**c, "elevation_rad": el, "pattern_pass": k}
                 elif self.best is None or c["cone_fraction"] < self.best["cone_fraction"]:
                     self.best = c
 
@@ -406,10 +413,11 @@ def synthesize(cfg: Config, m: mujoco.MjModel, kin: kinematics.HandKinematics, h
         centres = seed + offs[np.argsort(np.linalg.norm(offs, axis=-1), kind="stable")]
         trees = reach_map(kin, g.joint_margin)
     fails = {"miss": (np.inf, ""), "margin": -np.inf, "gap": (-np.inf, "")}
-    # every (turn, pattern) pair that passes closure (400 in the first pass, 1176 in all): the
-    # 7 cm sphere's first placement with clearance comes after 32 of them (elevation 25 deg)
+    # every (turn, pattern) pair that passes closure (1176 in the first two passes, 2772 in all):
+    # the 7 cm sphere's first placement with clearance comes after 32 of them (elevation 25
+    # deg). The carry preference looks on within the pass of its fallback, not into the next
     for quat, az, pts, nrm, c in itertools.chain([first], cands):
-        if best is not None and patterns_left == 0:
+        if best is not None and (patterns_left == 0 or c["pattern_pass"] > best[4]["pattern_pass"]):
             break
         targets = tip_targets(kin, centres, pts, nrm, TOUCH_DEPTH_M)
         if len(centres) > 1:

@@ -53,7 +53,7 @@ def _centroid_plan(points, normals, passive):
 
 
 # and slippery objects: the 5 cm sphere at friction 0.5 and 0.45 (found in the second pass of
-# patterns; at 0.45 only by its spreads and offsets between the first pass's)
+# patterns; at 0.45 only in the third, by the spreads and offsets between the first two passes')
 CASES = [*((shape, size_m, 1.0) for shape in sorted(ASPECT) for size_m in (0.03, 0.07)), ("cylinder", 0.06, 1.0),
          ("sphere", 0.05, 0.5), ("sphere", 0.05, 0.45)]
 
