@@ -337,14 +337,18 @@ class Physics:
         return [(k, self.local[idx[g == k]], np.flatnonzero(g == k)) for k in np.unique(g)]
 
     def step(self, idx: np.ndarray, targets: np.ndarray, fixed: int, substeps: int) -> None:
-        """One control cycle of the episodes `idx` (repeats, a block's padding, step once):
-        their servo targets (row k: episode idx[k]) on the actuators, the fixture's weld on
-        (`fixed` 1) or off, then the substeps."""
+        """One control cycle of the episodes `idx`: their servo targets (row k: episode
+        idx[k]; a repeated episode, a block's padding, steps once with its first row's) on
+        the actuators, the fixture's weld on (`fixed` 1) or off, then the substeps. Why the
+        first row: the padding's copies of an episode need not compute its targets to the
+        same bits as its own row (measured: episodes differed from 3ff1684's driver, which
+        took the first row, when the last one was taken)."""
         for k, local, pos in self._parts(idx):
+            local, first = np.unique(local, return_index=True)
             f = self.fields[k]
-            f["ctrl"][local[:, None], self.act] = targets[pos]
+            f["ctrl"][local[:, None], self.act] = targets[pos[first]]
             f["eq_active"][local, self.weld] = fixed
-            self.batches[k].step(np.unique(local), nstep=substeps)
+            self.batches[k].step(local, nstep=substeps)
 
     def view(self, idx: np.ndarray) -> MjView:
         """The MjView of the episodes `idx`, in that order."""

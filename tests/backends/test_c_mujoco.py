@@ -107,8 +107,8 @@ def test_a_qpos_log_is_read_from_the_host_and_compiles_nothing_new(sweep_referen
 def test_the_batch_steps_every_layout_as_one_mjdata_an_episode_would():
     """`Physics` (mujoco.batch): episodes of two MjData layouts (the egg's mesh against the
     sphere), one of them on an edited model copy, stepped over welded and released cycles of
-    servo targets, read back in any order with repeats (a block's padding): bit for bit what
-    one MjData an episode under `mujoco.mj_step` gives."""
+    servo targets, read back in any order with repeats (a block's padding, whose targets are
+    its first row's): bit for bit what one MjData an episode under `mujoco.mj_step` gives."""
     scenes = [scene_mod.make_scene(load_config(overrides=["sim.impl=mujoco", f"object.shape={shape}"]))
               for shape in ("sphere", "egg")]
     rows = [0, 1, 0, 1, 1]
@@ -125,7 +125,9 @@ def test_the_batch_steps_every_layout_as_one_mjdata_an_episode_would():
     for t in range(12):
         fixed = int(t < 3)
         targets = np.stack([scenes[r].ctrl0 for r in rows]) + 0.02 * rng.standard_normal((len(rows), len(act)))
-        physics.step(idx, targets[idx], fixed, sub)
+        block = targets[idx]
+        block[3] += 0.05  # episode 2's second row: a repeated episode steps with its first row's
+        physics.step(idx, block, fixed, sub)
         for i, d in enumerate(datas):
             d.ctrl[act], d.eq_active[weld] = targets[i], fixed
             mujoco.mj_step(models[i], d, nstep=sub)
