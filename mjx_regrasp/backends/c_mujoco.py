@@ -309,24 +309,24 @@ class Physics:
                  nthread: int, act, weld: int):
         self.act, self.weld = np.asarray(act), weld
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        group_of_row: dict[int, int] = {}
-        members: list[list[int]] = []
+        layouts: list[mujoco.MjModel] = []  # one model of each layout, in the order first met
+        layout_of_row: dict[int, int] = {}
         for i, r in enumerate(rows):
-            if r not in group_of_row:
-                group_of_row[r] = next((g for g, ids in enumerate(members) if same_layout(models[ids[0]], models[i])),
-                                       len(members))
-                if group_of_row[r] == len(members):
-                    members.append([])
-            members[group_of_row[r]].append(i)
-        self.group = np.zeros(len(rows), int)  # episode -> its batch
+            if r not in layout_of_row:
+                k = next((k for k, m in enumerate(layouts) if same_layout(m, models[i])), len(layouts))
+                if k == len(layouts):
+                    layouts.append(models[i])
+                layout_of_row[r] = k
+        self.group = np.array([layout_of_row[r] for r in rows])  # episode -> its batch
         self.local = np.zeros(len(rows), int)  # episode -> its row in that batch
         self.batches = []
-        for g, ids in enumerate(members):
-            b = mj_batch.Batch(models[ids[0]], len(ids), nthread)
+        for k, m in enumerate(layouts):
+            ids = np.flatnonzero(self.group == k)
+            b = mj_batch.Batch(m, len(ids), nthread)
             b.set_models([models[i] for i in ids])
             for j, i in enumerate(ids):
                 mujoco.mj_getState(models[i], datas[i], b.state[j], spec)
-            self.group[ids], self.local[ids] = g, np.arange(len(ids))
+            self.local[ids] = np.arange(len(ids))
             self.batches.append(b)
         # bound once: derived fields are refreshed after every step of a simulation
         self.fields = [{f: b.bind(f) for f in (*MjView._fields, "ctrl", "eq_active")} for b in self.batches]
@@ -340,9 +340,9 @@ class Physics:
         """One control cycle of the episodes `idx`: their servo targets (row k: episode
         idx[k]; a repeated episode, a block's padding, steps once with its first row's) on
         the actuators, the fixture's weld on (`fixed` 1) or off, then the substeps. Why the
-        first row: the padding's copies of an episode need not compute its targets to the
-        same bits as its own row (measured: episodes differed from 3ff1684's driver, which
-        took the first row, when the last one was taken)."""
+        first row: an episode's own row comes first, and the padding's copies of it need not
+        compute its targets to the same bits (taking the last copy's changed 2 of 68
+        benchmark episodes a seed)."""
         for k, local, pos in self._parts(idx):
             local, first = np.unique(local, return_index=True)
             f = self.fields[k]
@@ -358,7 +358,8 @@ class Physics:
             return MjView(*(self.fields[k][f][local] for f in MjView._fields))
         out = []
         for f in MjView._fields:
-            x = np.empty((len(idx), *self.fields[parts[0][0]][f].shape[1:]), self.fields[parts[0][0]][f].dtype)
+            like = self.fields[parts[0][0]][f]
+            x = np.empty((len(idx), *like.shape[1:]), like.dtype)
             for k, local, pos in parts:
                 x[pos] = self.fields[k][f][local]
             out.append(x)
